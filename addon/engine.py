@@ -1,0 +1,119 @@
+"""The VOLRAY render engine: F12 / background batch via ``render()``, viewport via ``view_draw()``.
+
+Both call the same renderer core (``gpu_renderer.render_frame``) with the camera's matrices.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+from . import gpu_renderer, scene_volumes
+
+#: Statistics and error of the last final render in this process (read by the demo, CLI and tests):
+#: ``bpy.ops.render.render()`` returns FINISHED even when an engine reports an error.
+last_render_stats: dict = {}
+last_render_error: list = []
+
+
+def _matrix(m) -> np.ndarray:
+    return np.array([list(row) for row in m], dtype=np.float64)
+
+
+def render_size(scene) -> tuple:
+    r = scene.render
+    return (max(1, int(r.resolution_x * r.resolution_percentage / 100)),
+            max(1, int(r.resolution_y * r.resolution_percentage / 100)))
+
+
+def camera_matrices(depsgraph, camera, width: int, height: int):
+    """Blender view and projection matrices of a camera object for a render size."""
+    r = depsgraph.scene.render
+    view = _matrix(camera.matrix_world.inverted())
+    projection = _matrix(camera.calc_matrix_camera(depsgraph, x=width, y=height,
+                                                   scale_x=r.pixel_aspect_x, scale_y=r.pixel_aspect_y))
+    return view, projection
+
+
+def draw_scene(depsgraph, view, projection, width, height, viewport: bool) -> gpu_renderer.FrameResult:
+    """The one drawing function for render() and view_draw()."""
+    scene = depsgraph.scene
+    items, step_world = scene_volumes.collect_draw_items(depsgraph, scene.volray.step_voxels)
+    march = scene_volumes.march_settings(scene, step_world, viewport)
+    frame = gpu_renderer.render_frame(items, view, projection, width, height, march)
+    frame.stats.update(step_world=step_world, volumes=len(items))
+    return frame
+
+
+class VolRayRenderEngine(bpy.types.RenderEngine):
+    bl_idname = "VOLRAY"
+    bl_label = "VolRay"
+    bl_use_gpu_context = True
+    bl_use_preview = False
+    bl_use_postprocess = True
+
+    def _fail(self, message: str):
+        last_render_error.append(message)
+        self.report({"ERROR"}, f"VolRay: {message}")
+
+    def render(self, depsgraph):
+        last_render_stats.clear()
+        last_render_error.clear()
+        scene = depsgraph.scene
+        width, height = render_size(scene)
+        if scene.camera is None:
+            self._fail("the scene has no active camera; add one or set Scene > Camera")
+            return
+        view, projection = camera_matrices(depsgraph, scene.camera, width, height)
+        try:
+            frame = draw_scene(depsgraph, view, projection, width, height, viewport=False)
+        except scene_volumes.SceneVolumeError as exc:
+            self._fail(str(exc))
+            return
+        self._write_result(frame, width, height)
+        last_render_stats.update(seconds=frame.seconds, samples=frame.total_samples,
+                                 truncated_rays=frame.truncated_rays, width=width, height=height, **frame.stats)
+        if frame.truncated_rays:
+            self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays hit the step limit; "
+                                     "raise the step or Max Steps")
+
+    def _write_result(self, frame, width, height):
+        result = self.begin_result(0, 0, width, height)
+        layer = result.layers[0]
+        layer.passes["Combined"].rect = frame.color.reshape(-1, 4)
+        depth_pass = layer.passes.find_by_name("Depth", "")
+        if depth_pass is not None:
+            depth = np.where(frame.depth >= 0.0, frame.depth, np.float32(1e10))
+            depth_pass.rect = depth.reshape(-1, 1)
+        self.end_result(result)
+
+    def view_update(self, context, depsgraph):
+        pass
+
+    def view_draw(self, context, depsgraph):
+        from . import viewport
+
+        viewport.draw_rendered_view(self, context, depsgraph)
+
+
+def get_panels():
+    """Built-in panels that make sense with VolRay (render dimensions, output, camera)."""
+    exclude = {"VIEWLAYER_PT_filter", "VIEWLAYER_PT_layer_passes"}
+    panels = []
+    for panel in bpy.types.Panel.__subclasses__():
+        if hasattr(panel, "COMPAT_ENGINES") and "BLENDER_RENDER" in panel.COMPAT_ENGINES:
+            if panel.__name__ not in exclude:
+                panels.append(panel)
+    return panels
+
+
+def register():
+    bpy.utils.register_class(VolRayRenderEngine)
+    for panel in get_panels():
+        panel.COMPAT_ENGINES.add("VOLRAY")
+
+
+def unregister():
+    for panel in get_panels():
+        panel.COMPAT_ENGINES.discard("VOLRAY")
+    bpy.utils.unregister_class(VolRayRenderEngine)

@@ -1,0 +1,74 @@
+"""GPU resources keyed by content: created lazily at draw time, freed on unregister and file load.
+
+Nothing here runs at import or register time except the ``load_pre`` handler, which drops
+everything that belongs to the previous file.
+"""
+
+import bpy
+
+from .. import gpu_shaders
+from .data_cache import DataCache
+
+_volumes: dict = {}
+_luts: dict = {}
+_data_cache = None
+
+
+def data_cache() -> DataCache:
+    global _data_cache
+    if _data_cache is None:
+        from .readers.dispatch import read_volume
+
+        _data_cache = DataCache(read_volume)
+    return _data_cache
+
+
+def gpu_volume(key, array):
+    """Uploaded texture for a data key; uploads once per key."""
+    from .gpu_renderer import upload_volume
+
+    entry = _volumes.get(key)
+    if entry is None:
+        entry = upload_volume(array)
+        _volumes[key] = entry
+    return entry
+
+
+def gpu_lut(key, bake):
+    """Uploaded LUT for a TF content key; ``bake()`` runs only when the key is new."""
+    from .gpu_renderer import upload_lut
+
+    entry = _luts.get(key)
+    if entry is None:
+        lut = bake()
+        entry = upload_lut(lut.table, lut.domain)
+        _luts[key] = entry
+    return entry
+
+
+def stats() -> dict:
+    return {"volumes": len(_volumes), "luts": len(_luts), "shaders": len(gpu_shaders.compiled_variants()),
+            "volume_bytes": sum(v.gpu_bytes for v in _volumes.values())}
+
+
+def free_all():
+    _volumes.clear()
+    _luts.clear()
+    gpu_shaders.free_shaders()
+    if _data_cache is not None:
+        _data_cache.clear()
+
+
+@bpy.app.handlers.persistent
+def _on_load_pre(*_args):
+    free_all()
+
+
+def register():
+    bpy.app.handlers.load_pre.append(_on_load_pre)
+
+
+def unregister():
+    if _on_load_pre in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(_on_load_pre)
+    free_all()

@@ -1,0 +1,170 @@
+"""The one renderer core: ray-casts VolRay volumes with the GLSL shaders for a camera.
+
+Used by ``RenderEngine.render()`` (F12 and background batch) and by ``view_draw()`` (the
+viewport), so both show the same integral. Needs a GPU context (``gpu``); no ``bpy``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .gpu_params import MarchSettings, pack_params
+from .storage import plan_storage, staging_float32
+
+__all__ = ["GpuVolume", "GpuLut", "DrawItem", "FrameResult", "upload_volume", "upload_lut", "render_frame",
+           "buffer_to_array"]
+
+
+def buffer_to_array(buffer, shape) -> np.ndarray:
+    """numpy copy of a ``gpu.types.Buffer`` in its memory order.
+
+    ``np.asarray`` of a multi-dimensional Buffer permutes values on bpy 5.0 (right on 5.3), so
+    the buffer is flattened first, which is right on both.
+    """
+    buffer.dimensions = int(np.prod(shape))
+    return np.asarray(buffer, dtype=np.float32).reshape(shape).copy()
+
+
+@dataclass
+class GpuVolume:
+    """A volume uploaded as a 3D texture, with the map from stored texels to data units."""
+
+    texture: object
+    scale: float
+    offset: float
+    texture_format: str
+    shape_zyx: tuple
+    gpu_bytes: int
+
+
+@dataclass
+class GpuLut:
+    texture: object
+    domain: tuple
+    size: int
+
+
+def upload_volume(array: np.ndarray) -> GpuVolume:
+    """Upload at the data's precision (R8 / R16 / R32F); the float32 staging copy dies here."""
+    import gpu
+
+    plan = plan_storage(array.dtype)
+    nz, ny, nx = array.shape
+    staging = staging_float32(array, plan)
+    buffer = gpu.types.Buffer("FLOAT", staging.size, staging)
+    del staging
+    texture = gpu.types.GPUTexture((nx, ny, nz), format=plan.texture_format, data=buffer)
+    del buffer
+    texture.filter_mode(True)
+    texture.extend_mode("EXTEND")
+    return GpuVolume(texture, plan.scale, plan.offset, plan.texture_format, array.shape,
+                     array.size * plan.bytes_per_voxel)
+
+
+def upload_lut(table: np.ndarray, domain) -> GpuLut:
+    """1D RGBA32F table: rgb = colour, a = extinction per world unit (docs/CONVENTIONS.md)."""
+    import gpu
+
+    table = np.ascontiguousarray(table, dtype=np.float32)
+    if table.ndim != 2 or table.shape[1] != 4 or table.shape[0] < 2:
+        raise ValueError(f"LUT must have shape (N >= 2, 4), got {table.shape}")
+    buffer = gpu.types.Buffer("FLOAT", table.size, table.ravel())
+    texture = gpu.types.GPUTexture(table.shape[0], format="RGBA32F", data=buffer)
+    texture.filter_mode(True)
+    texture.extend_mode("EXTEND")
+    return GpuLut(texture, (float(domain[0]), float(domain[1])), table.shape[0])
+
+
+@dataclass
+class DrawItem:
+    """One volume to draw: its GPU resources and where its texture box sits in the world."""
+
+    volume: GpuVolume
+    lut: GpuLut
+    texture_to_world: np.ndarray
+    mode: str = "composite"
+    features: tuple = ()
+
+
+@dataclass
+class FrameResult:
+    """Read-back passes, row 0 at the bottom: premultiplied RGBA, depth (-1: no hit), samples."""
+
+    color: np.ndarray
+    depth: np.ndarray
+    samples: np.ndarray
+    truncated_rays: int
+    seconds: float
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def total_samples(self) -> int:
+        return int(self.samples.sum())
+
+
+_FULLSCREEN_TRIANGLE = ((-1.0, -1.0), (3.0, -1.0), (-1.0, 3.0))
+
+
+def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSettings):
+    import gpu
+    from gpu_extras.batch import batch_for_shader
+
+    from ..gpu_shaders import get_shader
+
+    shader = get_shader(item.mode, item.features)
+    params = pack_params(view, projection, width, height, item.texture_to_world,
+                         (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march)
+    ubo = gpu.types.GPUUniformBuf(bytes(params))
+    color = gpu.types.GPUTexture((width, height), format="RGBA32F")
+    aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
+    framebuffer = gpu.types.GPUFrameBuffer(color_slots=(color, aux))
+    batch = batch_for_shader(shader, "TRIS", {"pos": _FULLSCREEN_TRIANGLE})
+    with framebuffer.bind():
+        framebuffer.clear(color=(0.0, 0.0, 0.0, 0.0))
+        gpu.state.viewport_set(0, 0, width, height)
+        gpu.state.blend_set("NONE")
+        gpu.state.depth_test_set("NONE")
+        shader.bind()
+        shader.uniform_block("params", ubo)
+        shader.uniform_sampler("volume_tx", item.volume.texture)
+        shader.uniform_sampler("lut_tx", item.lut.texture)
+        batch.draw(shader)
+        rgba = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT"), (height, width, 4))
+        aux_px = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 1, "FLOAT"), (height, width, 4))
+    return rgba, aux_px
+
+
+def _camera_distance(item: DrawItem, view) -> float:
+    centre = np.asarray(item.texture_to_world, dtype=np.float64) @ np.array([0.5, 0.5, 0.5, 1.0])
+    return float(-(np.asarray(view, dtype=np.float64) @ centre)[2])
+
+
+def render_frame(items, view, projection, width: int, height: int, march: MarchSettings) -> FrameResult:
+    """Ray-cast every item and composite them front to back (nearest box centre first).
+
+    Volumes that do not overlap on screen, or overlap without interpenetrating, composite
+    correctly; interpenetrating boxes are ordered by centre distance, not per sample.
+    """
+    from ..gpu_shaders import get_shader
+
+    compile_start = time.perf_counter()
+    for item in items:
+        get_shader(item.mode, item.features)  # compiled once per variant; timed apart from drawing
+    compile_seconds = time.perf_counter() - compile_start
+    start = time.perf_counter()
+    color = np.zeros((height, width, 4), dtype=np.float32)
+    depth = np.full((height, width), -1.0, dtype=np.float32)
+    samples = np.zeros((height, width), dtype=np.float32)
+    truncated = 0
+    for item in sorted(items, key=lambda it: _camera_distance(it, view)):
+        rgba, aux = _draw_one(item, view, projection, width, height, march)
+        color += (1.0 - color[..., 3:4]) * rgba
+        hit = (aux[..., 0] >= 0.0) & (depth < 0.0)
+        depth[hit] = aux[..., 0][hit]
+        samples += aux[..., 1]
+        truncated += int(np.count_nonzero(aux[..., 2] > 0.5))
+    seconds = time.perf_counter() - start
+    return FrameResult(color, depth, samples, truncated, seconds, {"compile_seconds": compile_seconds})

@@ -1,0 +1,89 @@
+"""VolRay's Blender properties: per-object volume settings and per-scene render settings.
+
+Voxel data is never stored here: an object keeps its source path and read options, and the
+data is (re)loaded through the data cache on file load, undo and render.
+"""
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+
+MODE_ITEMS = (
+    ("composite", "Composite", "Emission-absorption integral with the transfer function"),
+)
+
+
+class VolRayObjectSettings(bpy.types.PropertyGroup):
+    is_volume: BoolProperty(
+        name="VolRay Volume",
+        description="Render this object's box as a VolRay volume",
+        default=False,
+    )
+    source_path: StringProperty(
+        name="Source",
+        description="Volume file the voxels are read from (raw, .nhdr, .mhd or .vdb); not stored in the .blend",
+        subtype="FILE_PATH",
+        default="",
+    )
+    read_options: StringProperty(
+        name="Read Options",
+        description="Reader options as JSON (shape, dtype, byte order, header bytes, spacing, grid)",
+        default="{}",
+    )
+    tf_json: StringProperty(
+        name="Transfer Function",
+        description="Transfer function in VolRay's JSON format (docs/TF_JSON.md)",
+        default="",
+    )
+    mode: EnumProperty(
+        name="Mode",
+        description="How samples along a ray are combined",
+        items=MODE_ITEMS,
+        default="composite",
+    )
+
+
+class VolRayRenderSettings(bpy.types.PropertyGroup):
+    step_voxels: FloatProperty(
+        name="Step",
+        description="Distance between samples along a ray, in voxels of the smallest spacing",
+        default=0.5, min=0.01, soft_min=0.05, soft_max=4.0,
+    )
+    early_termination: FloatProperty(
+        name="Early Termination",
+        description=("Stop a ray once its opacity reaches this value; the colour lost behind is at most "
+                     "1 - value (default: half an 8-bit level)"),
+        default=1.0 - 0.5 / 255.0, min=0.5, max=1.0, precision=6,
+    )
+    jitter: BoolProperty(
+        name="Jitter",
+        description="Offset each pixel's first sample (seeded by frame) to turn wood-grain banding into fine noise",
+        default=False,
+    )
+    jitter_viewport: BoolProperty(
+        name="Jitter in Viewport",
+        description="Offset each pixel's first sample in the viewport",
+        default=True,
+    )
+    max_steps: IntProperty(
+        name="Max Steps",
+        description="Most segments per ray (llvmpipe stops any shader loop after 65,535 iterations); "
+                    "truncated rays are counted and reported",
+        default=60000, min=1, max=65000,
+    )
+
+
+_CLASSES = (VolRayObjectSettings, VolRayRenderSettings)
+
+
+def register():
+    for cls in _CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Object.volray = PointerProperty(type=VolRayObjectSettings)
+    bpy.types.Scene.volray = PointerProperty(type=VolRayRenderSettings)
+
+
+def unregister():
+    del bpy.types.Scene.volray
+    del bpy.types.Object.volray
+    for cls in reversed(_CLASSES):
+        bpy.utils.unregister_class(cls)

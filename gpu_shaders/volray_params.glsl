@@ -1,0 +1,17 @@
+/* Uniform block shared by every VolRay ray-casting variant.
+ * Mirrored on the CPU by addon/gpu_params.py (ctypes, std140); a test checks the size. */
+struct VolrayParams {
+  /* Ray generation, affine in NDC (x, y): computed on the CPU in float64, so the float32
+   * shader never inverts a projection matrix (far/near ratios lose digits there). */
+  vec4 near_origin; /* world point on the near plane at NDC (0, 0) */
+  vec4 near_dx;     /* d(near point) / d(ndc x) */
+  vec4 near_dy;     /* d(near point) / d(ndc y) */
+  vec4 dir_origin;  /* far point - near point at NDC (0, 0), world */
+  vec4 dir_dx;
+  vec4 dir_dy;
+  mat4 world_to_texture; /* inverse(texture_to_world): affine, maps into the [0, 1]^3 box */
+  vec4 value_map;   /* x: scale, y: offset (data = stored * scale + offset), z: LUT size */
+  vec4 lut_map;     /* x: lo, y: 1 / (hi - lo) (width floored on the CPU) */
+  vec4 march;       /* x: dt (world units), y: jitter on (0/1), z: early termination, w: max steps */
+  vec4 frame;       /* x: width, y: height, z: jitter seed, w: depth opacity threshold */
+};

@@ -1,0 +1,1 @@
+"""VolRay operators (import, render helpers)."""

@@ -1,0 +1,114 @@
+"""``./volray demo``: render the bundled CT phantom through VolRay's engine to EXR and PNG.
+
+Runs in the bpy module, in background mode, through ``bpy.ops.render.render()`` exactly
+like a user's F12 / batch render. Exit code 0 on success, 1 with a message on failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog="volray demo", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(ROOT / "out"), help="output folder (default: out/)")
+    parser.add_argument("--size", type=int, default=512, help="image width and height in pixels (default 512)")
+    parser.add_argument("--preset", default="ct_bone", help="transfer-function preset (default ct_bone)")
+    return parser.parse_args(argv)
+
+
+def build_scene(bpy, volray, sample: Path, size: int, preset: str):
+    from volray.addon import objects, transfer_function, windowing  # noqa: F401 (package loaded by path)
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    tf = transfer_function.preset(preset)
+    obj = objects.create_volume_object(scene.collection, "Phantom", str(sample), {},
+                                       tf_json=transfer_function.to_json(tf))
+    centre, radius = _bounds_sphere(obj)
+    cam_data = bpy.data.cameras.new("Camera")
+    cam_data.lens = 50.0
+    cam_data.clip_start = radius * 0.05
+    cam_data.clip_end = radius * 20.0
+    camera = bpy.data.objects.new("Camera", cam_data)
+    scene.collection.objects.link(camera)
+    distance = radius / math.tan(cam_data.angle / 2.0) * 1.05
+    direction = (0.55, -0.75, 0.35)
+    norm = math.sqrt(sum(d * d for d in direction))
+    from mathutils import Vector
+
+    camera.location = Vector(centre) + Vector(direction) * (distance / norm)
+    camera.rotation_euler = (Vector(centre) - camera.location).to_track_quat("-Z", "Y").to_euler()
+    scene.camera = camera
+    scene.render.engine = "VOLRAY"
+    scene.render.resolution_x = scene.render.resolution_y = size
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = True
+    scene.view_settings.view_transform = "Standard"
+    return scene
+
+
+def _bounds_sphere(obj):
+    from mathutils import Vector
+
+    corners = [obj.matrix_world @ Vector(c) for c in obj.bound_box]
+    centre = sum(corners, Vector()) / 8.0
+    return tuple(centre), max((c - centre).length for c in corners)
+
+
+def render(bpy, scene, exr: Path, png: Path):
+    settings = scene.render.image_settings
+    settings.file_format = "OPEN_EXR"
+    settings.color_mode = "RGBA"
+    settings.color_depth = "32"
+    scene.render.filepath = str(exr)
+    bpy.ops.render.render(write_still=True)
+    settings.file_format = "PNG"
+    settings.color_mode = "RGBA"
+    settings.color_depth = "8"
+    bpy.data.images["Render Result"].save_render(str(png), scene=scene)
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    start = time.perf_counter()
+    import bpy
+
+    from samples.phantom import ensure_phantom
+    from tools.volray_dev import registered_extension
+
+    volray = registered_extension()
+    from volray.addon import engine
+
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    sample = ensure_phantom(out / "samples")
+    scene = build_scene(bpy, volray, sample, args.size, args.preset)
+    exr, png = out / "demo.exr", out / "demo.png"
+    for stale in (exr, png):
+        stale.unlink(missing_ok=True)
+    render(bpy, scene, exr, png)
+    if engine.last_render_error or not exr.exists():
+        reason = "; ".join(engine.last_render_error) or "no EXR was written"
+        print(f"volray demo: render failed: {reason}", file=sys.stderr)
+        return 1
+    stats = engine.last_render_stats
+    total = time.perf_counter() - start
+    print(f"VolRay demo: {sample.name} ({stats['width']}x{stats['height']}, step {scene.volray.step_voxels} voxel)")
+    print(f"  EXR: {exr}")
+    print(f"  PNG: {png}")
+    print(f"  ray casting: {stats['seconds']:.3f} s, {stats['samples']:,} samples, "
+          f"{stats['samples'] / stats['seconds'] / 1e6:.1f} M samples/s; whole demo {total:.2f} s")
+    if stats["truncated_rays"]:
+        print(f"  warning: {stats['truncated_rays']} rays were truncated at the step limit")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
