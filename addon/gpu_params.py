@@ -32,6 +32,8 @@ class VolrayParams(ctypes.Structure):
         ("lut_map", Vec4),
         ("march", Vec4),
         ("frame", Vec4),
+        ("mode_params", Vec4),
+        ("macro", Vec4),
     ]
 
 
@@ -45,6 +47,8 @@ class MarchSettings:
     early_termination: float = 1.0 - 0.5 / 255.0
     max_steps: int = 60000
     depth_threshold: float = 0.5
+    isovalue: float = 0.0
+    ambient: float = 0.3
 
 
 def _vec4(values) -> Vec4:
@@ -58,7 +62,7 @@ def _mat4(matrix: np.ndarray) -> Mat4:
 
 
 def pack_params(view, projection, width, height, texture_to_world, value_map, lut_domain, lut_size,
-                march: MarchSettings) -> VolrayParams:
+                march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0) -> VolrayParams:
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
@@ -76,7 +80,9 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     p.dir_origin, p.dir_dx, p.dir_dy = (_vec4(b) for b in basis.direction)
     p.world_to_texture = _mat4(np.linalg.inv(np.asarray(texture_to_world, dtype=np.float64)))
     p.value_map = _vec4((value_map[0], value_map[1], lut_size))
-    p.lut_map = _vec4((lo, 1.0 / width_floor))
+    p.lut_map = _vec4((lo, 1.0 / width_floor, preint_size))
     p.march = _vec4((march.step_world, 1.0 if march.jitter else 0.0, march.early_termination, march.max_steps))
     p.frame = _vec4((width, height, march.jitter_seed, march.depth_threshold))
+    p.mode_params = _vec4((march.isovalue, march.ambient, gradient_floor))
+    p.macro = _vec4(tuple(float(c) for c in macro_cell))
     return p

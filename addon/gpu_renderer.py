@@ -7,7 +7,7 @@ viewport), so both show the same integral. Needs a GPU context (``gpu``); no ``b
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -78,15 +78,46 @@ def upload_lut(table: np.ndarray, domain) -> GpuLut:
     return GpuLut(texture, (float(domain[0]), float(domain[1])), table.shape[0])
 
 
+def upload_preintegration(table) -> GpuLut:
+    """2D RGBA32F texture of a ``PreintegrationTable``: x = front value, y = back value."""
+    import gpu
+
+    rgba = np.ascontiguousarray(table.as_rgba32())
+    n = rgba.shape[0]
+    texture = gpu.types.GPUTexture((n, n), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba.ravel()))
+    texture.filter_mode(True)
+    texture.extend_mode("EXTEND")
+    return GpuLut(texture, (table.lo, table.hi), n)
+
+
+def upload_occupancy(occupancy: np.ndarray):
+    """3D R8 texture of macro-cell occupancy (0/1), read with texelFetch (no filtering)."""
+    import gpu
+
+    cz, cy, cx = occupancy.shape
+    data = np.ascontiguousarray(occupancy, dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((cx, cy, cz), format="R8", data=gpu.types.Buffer("FLOAT", data.size, data))
+    texture.filter_mode(False)
+    return texture
+
+
 @dataclass
 class DrawItem:
-    """One volume to draw: its GPU resources and where its texture box sits in the world."""
+    """One volume to draw: its GPU resources and where its texture box sits in the world.
+
+    ``preintegration`` is needed with the 'preintegrated' feature, ``occupancy`` (and
+    ``macro_cell``, in voxels) with 'skipping'; ``isovalue`` (data units) in iso mode.
+    """
 
     volume: GpuVolume
     lut: GpuLut
     texture_to_world: np.ndarray
     mode: str = "composite"
     features: tuple = ()
+    preintegration: GpuLut = None
+    occupancy: object = None
+    macro_cell: int = 8
+    isovalue: float = 0.0
 
 
 @dataclass
@@ -115,8 +146,15 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
     from ..gpu_shaders import get_shader
 
     shader = get_shader(item.mode, item.features)
+    if "preintegrated" in item.features and item.preintegration is None:
+        raise ValueError("the 'preintegrated' feature needs a pre-integration table on the draw item")
+    if "skipping" in item.features and item.occupancy is None:
+        raise ValueError("the 'skipping' feature needs an occupancy grid on the draw item")
+    march = replace(march, isovalue=item.isovalue)
     params = pack_params(view, projection, width, height, item.texture_to_world,
-                         (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march)
+                         (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march,
+                         macro_cell=(item.macro_cell,) * 3,
+                         preint_size=item.preintegration.size if item.preintegration else 0)
     ubo = gpu.types.GPUUniformBuf(bytes(params))
     color = gpu.types.GPUTexture((width, height), format="RGBA32F")
     aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
@@ -131,6 +169,10 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
         shader.uniform_block("params", ubo)
         shader.uniform_sampler("volume_tx", item.volume.texture)
         shader.uniform_sampler("lut_tx", item.lut.texture)
+        if item.preintegration is not None and "preintegrated" in item.features:
+            shader.uniform_sampler("preint_tx", item.preintegration.texture)
+        if item.occupancy is not None and "skipping" in item.features:
+            shader.uniform_sampler("occupancy_tx", item.occupancy)
         batch.draw(shader)
         rgba = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT"), (height, width, 4))
         aux_px = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 1, "FLOAT"), (height, width, 4))
@@ -168,3 +210,38 @@ def render_frame(items, view, projection, width: int, height: int, march: MarchS
         truncated += int(np.count_nonzero(aux[..., 2] > 0.5))
     seconds = time.perf_counter() - start
     return FrameResult(color, depth, samples, truncated, seconds, {"compile_seconds": compile_seconds})
+
+
+#: Pre-integration table size: the table is N^2 RGBA32F (256: 1 MiB) and bilinear, so its
+#: error is second order in the value spacing; see tests/blender/test_gpu_modes.py.
+PREINTEGRATION_SIZE = 256
+MACRO_CELL = 8
+
+
+def bake_tables(tf, voxel_size: float, step_world: float, features=(), preint_size: int = PREINTEGRATION_SIZE):
+    """CPU tables a variant needs: the LUT always, the pre-integration table when asked for."""
+    from .preintegration import build_preintegration_table
+
+    lut = tf.bake(voxel_size=voxel_size)
+    table = None
+    if "preintegrated" in features:
+        small = tf.bake(size=preint_size, voxel_size=voxel_size)
+        table = build_preintegration_table(small.table[:, :3].astype(np.float64), small.table[:, 3].astype(np.float64),
+                                           step_world, lo=small.domain[0], hi=small.domain[1])
+    return lut, table
+
+
+def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
+                   features=(), isovalue=0.0, macro_cell=MACRO_CELL):
+    """Upload everything one volume needs for a variant (uncached; scene drawing caches each part)."""
+    from .skipping import build_macro_grid, occupancy
+
+    lut, table = bake_tables(tf, voxel_size, step_world, features)
+    item = DrawItem(upload_volume(array), upload_lut(lut.table, lut.domain), np.asarray(texture_to_world, np.float64),
+                    mode=mode, features=tuple(features), isovalue=isovalue, macro_cell=macro_cell)
+    if table is not None:
+        item.preintegration = upload_preintegration(table)
+    if "skipping" in features:
+        grid = build_macro_grid(array, macro_cell)
+        item.occupancy = upload_occupancy(occupancy(grid, lut.table[:, 3], lut.domain))
+    return item

@@ -1,24 +1,35 @@
 """Assembles VolRay's GLSL sources into ``GPUShaderCreateInfo`` variants, one program each.
 
-Variants are keyed by ``(mode, features)``; only the features a scene uses are compiled in
-(as defines), so a feature that is off costs nothing. ``gpu`` is imported lazily: creating
-shaders needs a GPU context, which exists only while drawing or inside ``render()``.
+A variant is ``(mode, features)``. Each mode is a ``march()`` with a written contract in its
+``.glsl`` file; features are defines plus the resources they need, so a feature that is off is
+not in the program at all (no sampler, no branch). ``gpu`` is imported lazily: programs need a
+GPU context, which exists only while drawing or inside ``render()``.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["MODES", "FEATURES", "ShaderKey", "shader_key", "glsl_source", "get_shader", "free_shaders"]
+__all__ = ["MODES", "MODE_FEATURES", "shader_key", "fragment_source", "get_shader", "free_shaders",
+           "compiled_variants"]
 
 _DIR = Path(__file__).resolve().parent
+_LIBS = ("ray_lib.glsl", "classify_lib.glsl", "composite_lib.glsl", "shading_lib.glsl", "march_common.glsl")
 
-#: Render modes and the fragment sources that implement them (libraries first, main last).
+#: Render modes: the march() source of each.
 MODES = {
-    "composite": ("ray_lib.glsl", "classify_lib.glsl", "composite_lib.glsl", "raycast_frag.glsl"),
+    "composite": "march_composite.glsl",
+    "mip": "march_extreme.glsl",
+    "minip": "march_extreme.glsl",
+    "average": "march_average.glsl",
+    "iso": "march_iso.glsl",
+    "fetch_only": "march_fetch.glsl",  # benchmark: the practical fetch limit, not a user mode
 }
-#: Optional features, each a define in the program.
-FEATURES = frozenset()
+#: Optional features per mode.
+MODE_FEATURES = {
+    "composite": frozenset({"preintegrated", "skipping", "shading"}),
+}
+_FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl"}
 
 _cache: dict = {}
 
@@ -26,50 +37,67 @@ _cache: dict = {}
 def shader_key(mode: str, features=()) -> tuple:
     """Validated, hashable key of a program variant.
 
-    >>> shader_key("composite")
-    ('composite', ())
+    >>> shader_key("composite", ["skipping", "preintegrated"])
+    ('composite', ('preintegrated', 'skipping'))
+    >>> shader_key("volume")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown render mode 'volume'; known modes: average, composite, fetch_only, iso, minip, mip
     """
     if mode not in MODES:
         raise ValueError(f"unknown render mode {mode!r}; known modes: {', '.join(sorted(MODES))}")
-    unknown = set(features) - FEATURES
+    allowed = MODE_FEATURES.get(mode, frozenset())
+    unknown = set(features) - allowed
     if unknown:
-        raise ValueError(f"unknown shader features {sorted(unknown)}; known: {sorted(FEATURES) or 'none'}")
-    return (mode, tuple(sorted(features)))
-
-
-ShaderKey = tuple
+        raise ValueError(f"features {sorted(unknown)} are not available in mode {mode!r}; "
+                         f"available: {', '.join(sorted(allowed)) or 'none'}")
+    return (mode, tuple(sorted(set(features))))
 
 
 def glsl_source(name: str) -> str:
     return (_DIR / name).read_text(encoding="utf-8")
 
 
-def fragment_source(key: ShaderKey) -> str:
-    return "\n".join(glsl_source(name) for name in MODES[key[0]])
+def fragment_source(key: tuple) -> str:
+    """The fragment stage of a variant: libraries, feature libraries, the mode's march(), main."""
+    mode, features = key
+    names = list(_LIBS) + [_FEATURE_LIBS[f] for f in features if f in _FEATURE_LIBS]
+    names += [MODES[mode], "main_frag.glsl"]
+    return "\n".join(f"/* ---- {name} ---- */\n{glsl_source(name)}" for name in names)
 
 
-def _create_info(key: ShaderKey):
+def defines(key: tuple) -> dict:
+    mode, features = key
+    out = {"VOLRAY_MODE_" + mode.upper(): "1"}
+    out.update({"VOLRAY_" + f.upper(): "1" for f in features})
+    return out
+
+
+def _create_info(key: tuple):
     import gpu
 
-    mode, features = key
+    _mode, features = key
     info = gpu.types.GPUShaderCreateInfo()
     info.typedef_source(glsl_source("volray_params.glsl"))
     info.uniform_buf(0, "VolrayParams", "params")
     info.sampler(0, "FLOAT_3D", "volume_tx")
     info.sampler(1, "FLOAT_1D", "lut_tx")
+    if "preintegrated" in features:
+        info.sampler(2, "FLOAT_2D", "preint_tx")
+    if "skipping" in features:
+        info.sampler(3, "FLOAT_3D", "occupancy_tx")
     info.vertex_in(0, "VEC2", "pos")
     info.fragment_out(0, "VEC4", "out_color")
     info.fragment_out(1, "VEC4", "out_aux")
-    info.define("VOLRAY_MODE_" + mode.upper(), "1")
-    for feature in features:
-        info.define("VOLRAY_" + feature.upper(), "1")
+    for name, value in defines(key).items():
+        info.define(name, value)
     info.vertex_source(glsl_source("fullscreen_vert.glsl"))
     info.fragment_source(fragment_source(key))
     return info
 
 
 def get_shader(mode: str, features=()):
-    """Compiled program for a variant, compiled once per GPU context lifetime and cached."""
+    """Compiled program for a variant, compiled once and cached until ``free_shaders()``."""
     import gpu
 
     key = shader_key(mode, features)

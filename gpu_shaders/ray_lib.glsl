@@ -4,6 +4,7 @@
 struct Ray {
   vec3 origin_tx; /* texture-space point at t = 0 */
   vec3 dir_tx;    /* texture-space displacement per world unit */
+  vec3 dir_ws;    /* unit world direction (for shading) */
 };
 
 vec2 pixel_ndc(vec2 frag_coord)
@@ -19,7 +20,13 @@ Ray pixel_ray(vec2 ndc)
   Ray ray;
   ray.origin_tx = (params.world_to_texture * vec4(near_ws, 1.0)).xyz;
   ray.dir_tx = mat3(params.world_to_texture) * dir_ws;
+  ray.dir_ws = dir_ws;
   return ray;
+}
+
+vec3 ray_point(Ray ray, float t)
+{
+  return ray.origin_tx + t * ray.dir_tx;
 }
 
 /* Reciprocal that never divides by zero: axis-parallel rays get a huge finite value with the
@@ -31,17 +38,22 @@ vec3 safe_reciprocal(vec3 d)
   return vec3(d.x < 0.0 ? -1.0 : 1.0, d.y < 0.0 ? -1.0 : 1.0, d.z < 0.0 ? -1.0 : 1.0) / mag;
 }
 
-/* Interval of t inside the [0, 1]^3 box, clamped to start at the near plane (t >= 0). */
-vec2 ray_box_intersect(Ray ray)
+/* Interval of t inside the texture-space box [lo, hi], clamped to start at the near plane. */
+vec2 ray_aabb(Ray ray, vec3 lo, vec3 hi)
 {
   vec3 inv = safe_reciprocal(ray.dir_tx);
-  vec3 t0 = (vec3(0.0) - ray.origin_tx) * inv;
-  vec3 t1 = (vec3(1.0) - ray.origin_tx) * inv;
+  vec3 t0 = (lo - ray.origin_tx) * inv;
+  vec3 t1 = (hi - ray.origin_tx) * inv;
   vec3 tmin = min(t0, t1);
   vec3 tmax = max(t0, t1);
   float t_enter = max(max(tmin.x, tmin.y), max(tmin.z, 0.0));
   float t_exit = min(min(tmax.x, tmax.y), tmax.z);
   return vec2(t_enter, t_exit);
+}
+
+vec2 ray_box_intersect(Ray ray)
+{
+  return ray_aabb(ray, vec3(0.0), vec3(1.0));
 }
 
 /* Per-pixel jitter in [0, 1): integer hash of the pixel and the frame seed (deterministic). */

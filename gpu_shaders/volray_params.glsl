@@ -11,7 +11,9 @@ struct VolrayParams {
   vec4 dir_dy;
   mat4 world_to_texture; /* inverse(texture_to_world): affine, maps into the [0, 1]^3 box */
   vec4 value_map;   /* x: scale, y: offset (data = stored * scale + offset), z: LUT size */
-  vec4 lut_map;     /* x: lo, y: 1 / (hi - lo) (width floored on the CPU) */
+  vec4 lut_map;     /* x: lo, y: 1 / (hi - lo) (width floored on the CPU), z: pre-integration size */
   vec4 march;       /* x: dt (world units), y: jitter on (0/1), z: early termination, w: max steps */
   vec4 frame;       /* x: width, y: height, z: jitter seed, w: depth opacity threshold */
+  vec4 mode_params; /* x: isovalue (data units), y: ambient share of shading, z: zero-gradient floor */
+  vec4 macro;       /* xyz: macro-cell size in voxels, w: unused */
 };

@@ -1,0 +1,116 @@
+"""Empty-space skipping: a macro-cell min/max grid per volume and a TF-dependent occupancy.
+
+Pure numpy. The min/max grid is built once per volume; the occupancy (which cells the TF
+makes visible at all) is rebuilt whenever the TF or window changes, in microseconds to
+milliseconds, from a range-maximum query over the LUT's extinction.
+
+A macro cell ``(a, b, c)`` covers texture coordinates ``[a B / n, min((a + 1) B, n) / n]`` per
+axis. Trilinear reconstruction anywhere in that region reads voxels ``a B - 1 .. (a + 1) B``
+(clamped), so the cell's range is taken over that widened footprint: every reconstructed
+value inside the cell lies in ``[min, max]``. A cell whose whole value range has zero
+extinction contributes exactly nothing, so skipping it changes no pixel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["MacroGrid", "build_macro_grid", "occupancy", "range_max_table"]
+
+
+@dataclass(frozen=True)
+class MacroGrid:
+    """Per-macro-cell minimum and maximum (data units), shape ``(cz, cy, cx)``, float32."""
+
+    minimum: np.ndarray
+    maximum: np.ndarray
+    cell: int
+
+    @property
+    def shape_xyz(self) -> tuple:
+        cz, cy, cx = self.minimum.shape
+        return cx, cy, cz
+
+
+def _axis_reduce(array: np.ndarray, axis: int, cell: int, reducer) -> np.ndarray:
+    """Reduce along one axis over each cell's widened footprint [aB - 1, (a + 1)B] (clamped)."""
+    n = array.shape[axis]
+    cells = -(-n // cell)
+    starts = np.clip(np.arange(cells) * cell - 1, 0, n - 1)
+    ends = np.clip((np.arange(cells) + 1) * cell, 0, n - 1)  # inclusive
+    # reduceat over [start, end + 1); footprints overlap by two voxels, so reduce twice:
+    # once over the cell's own voxels, then merge each cell with its neighbours' edge voxels.
+    own = reducer.reduceat(array, np.arange(cells) * cell, axis=axis)
+    lower = np.take(array, starts, axis=axis)
+    upper = np.take(array, ends, axis=axis)
+    return reducer(reducer(own, lower), upper)
+
+
+def build_macro_grid(array: np.ndarray, cell: int = 8) -> MacroGrid:
+    """Min/max over each macro cell's trilinear footprint, computed in the data's dtype.
+
+    >>> a = np.zeros((4, 4, 4), np.uint8); a[3, 3, 3] = 9
+    >>> g = build_macro_grid(a, cell=2)
+    >>> g.maximum[:, :, :].astype(int).tolist()
+    [[[0, 0], [0, 0]], [[0, 0], [0, 9]]]
+    >>> g2 = build_macro_grid(a, cell=3)  # the footprint reaches one voxel into the next cell
+    >>> g2.maximum.astype(int).ravel().tolist()
+    [9, 9, 9, 9, 9, 9, 9, 9]
+    """
+    if cell < 1:
+        raise ValueError(f"macro-cell size must be >= 1 voxel, got {cell}")
+    lo = hi = np.ascontiguousarray(array)
+    for axis in range(3):
+        lo = _axis_reduce(lo, axis, cell, np.minimum)
+        hi = _axis_reduce(hi, axis, cell, np.maximum)
+    return MacroGrid(lo.astype(np.float32), hi.astype(np.float32), cell)
+
+
+def range_max_table(values: np.ndarray) -> list:
+    """Sparse table for O(1) range-maximum queries: level j holds max over windows of 2^j."""
+    levels = [np.asarray(values, dtype=np.float64)]
+    width = 1
+    while 2 * width <= len(values):
+        prev = levels[-1]
+        levels.append(np.maximum(prev[:-width], prev[width:]))
+        width *= 2
+    return levels
+
+
+def _range_max(levels: list, first: np.ndarray, last: np.ndarray) -> np.ndarray:
+    length = last - first + 1
+    level = np.floor(np.log2(length)).astype(np.intp)
+    out = np.empty(first.shape, dtype=np.float64)
+    for j in np.unique(level):
+        sel = level == j
+        table = levels[j]
+        out[sel] = np.maximum(table[first[sel]], table[last[sel] - (1 << j) + 1])
+    return out
+
+
+def occupancy(grid: MacroGrid, lut_kappa: np.ndarray, lut_domain) -> np.ndarray:
+    """1 where the TF gives any extinction over the cell's value range, else 0 (uint8, zyx).
+
+    The LUT is linear between entries at ``lo + i / (N - 1) (hi - lo)`` and clamped outside,
+    so the largest extinction over ``[vmin, vmax]`` is the largest entry from
+    ``floor(i(vmin))`` to ``ceil(i(vmax))``.
+
+    >>> g = MacroGrid(np.array([[[0.0, 5.0]]], np.float32), np.array([[[1.0, 6.0]]], np.float32), 8)
+    >>> occupancy(g, np.array([0.0, 0.0, 0.0, 2.0]), (0.0, 6.0)).tolist()
+    [[[0, 1]]]
+    """
+    kappa = np.asarray(lut_kappa, dtype=np.float64)
+    n = kappa.size
+    lo, hi = float(lut_domain[0]), float(lut_domain[1])
+    scale = (n - 1) / (hi - lo) if hi > lo else 0.0
+
+    def index(v, rounding):
+        pos = np.clip((v.astype(np.float64) - lo) * scale, 0.0, n - 1)
+        return np.clip(rounding(pos).astype(np.intp), 0, n - 1)
+
+    first = index(grid.minimum.ravel(), np.floor)
+    last = np.maximum(index(grid.maximum.ravel(), np.ceil), first)
+    visible = _range_max(range_max_table(kappa), first, last) > 0.0
+    return visible.reshape(grid.minimum.shape).astype(np.uint8)

@@ -1,0 +1,67 @@
+/* Composite mode: emission-absorption, front to back, exact segment lengths.
+ * Segments are cut at span.x + (k + jitter) * dt (docs/CONVENTIONS.md). Variants:
+ * VOLRAY_PREINTEGRATED (table over front/back values), VOLRAY_SKIPPING, VOLRAY_SHADING. */
+
+March march(Ray ray, vec2 span, float jitter)
+{
+  float dt = params.march.x;
+  int max_iterations = int(params.march.w);
+  March m = march_init();
+  int k = (jitter > 0.0) ? 0 : 1; /* index of the current segment's back boundary */
+  float seg_front = span.x;
+#ifdef VOLRAY_PREINTEGRATED
+  float value_front = sample_volume(ray_point(ray, seg_front));
+#endif
+  int iterations = 0;
+  while (seg_front < span.y) {
+    if (iterations >= max_iterations) {
+      m.truncated = true;
+      break;
+    }
+    iterations++;
+#ifdef VOLRAY_SKIPPING
+    float cell_exit;
+    if (macro_cell_empty(ray, seg_front, cell_exit)) {
+      int k_front = boundary_before(cell_exit, span.x, dt, jitter);
+      if (k_front >= k) {
+        k = k_front + 1;
+        seg_front = span.x + (float(k_front) + jitter) * dt;
+#  ifdef VOLRAY_PREINTEGRATED
+        value_front = sample_volume(ray_point(ray, seg_front));
+#  endif
+        continue;
+      }
+    }
+#endif
+    /* Recomputed from k, not accumulated, so float32 drift never grows along the ray. */
+    float seg_back = min(span.x + (float(k) + jitter) * dt, span.y);
+    float len = seg_back - seg_front;
+#ifdef VOLRAY_PREINTEGRATED
+    float value_back = sample_volume(ray_point(ray, seg_back));
+    vec4 seg = preintegrated_segment(value_front, value_back);
+    float opacity = segment_opacity(seg.a * (len / dt));
+    vec3 chat = seg.rgb;
+    value_front = value_back;
+#else
+    vec4 tf = classify(sample_volume(ray_point(ray, seg_front)));
+    float opacity = segment_opacity(tf.a * len);
+    vec3 chat = tf.rgb;
+#endif
+#ifdef VOLRAY_SHADING
+    if (opacity > 0.0) {
+      chat *= headlight(world_gradient(ray_point(ray, seg_front)), ray.dir_ws);
+    }
+#endif
+    composite_front_to_back(m.acc, chat, opacity);
+    m.samples += 1.0;
+    if (m.depth < 0.0 && m.acc.a >= params.frame.w) {
+      m.depth = seg_front;
+    }
+    k++;
+    seg_front = seg_back;
+    if (m.acc.a >= params.march.z) {
+      break;
+    }
+  }
+  return m;
+}
