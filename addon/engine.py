@@ -15,6 +15,9 @@ from . import gpu_renderer, scene_volumes
 last_render_stats: dict = {}
 last_render_error: list = []
 
+#: Diagnostic pass: volume samples classified per pixel (skipped empty space is not counted).
+SAMPLES_PASS = "VolRay Samples"
+
 
 def _matrix(m) -> np.ndarray:
     return np.array([list(row) for row in m], dtype=np.float64)
@@ -33,6 +36,17 @@ def camera_matrices(depsgraph, camera, width: int, height: int):
     projection = _matrix(camera.calc_matrix_camera(depsgraph, x=width, y=height,
                                                    scale_x=r.pixel_aspect_x, scale_y=r.pixel_aspect_y))
     return view, projection
+
+
+def camera_depth(ray_t: np.ndarray, view, projection) -> np.ndarray:
+    """Blender's Z pass from ray distances: depth along the camera axis, 1e10 where no hit."""
+    from .camera import pixel_rays
+
+    height, width = ray_t.shape
+    origins, dirs = pixel_rays(view, projection, width, height)
+    points = origins + np.maximum(ray_t, 0.0)[..., None] * dirs
+    eye_z = points @ np.asarray(view)[2, :3] + np.asarray(view)[2, 3]
+    return np.where(ray_t >= 0.0, -eye_z, 1e10).astype(np.float32)
 
 
 def draw_scene(depsgraph, view, projection, width, height, viewport: bool) -> gpu_renderer.FrameResult:
@@ -70,21 +84,31 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         except scene_volumes.SceneVolumeError as exc:
             self._fail(str(exc))
             return
-        self._write_result(frame, width, height)
+        self._write_result(frame, width, height, view, projection)
         last_render_stats.update(seconds=frame.seconds, samples=frame.total_samples,
                                  truncated_rays=frame.truncated_rays, width=width, height=height, **frame.stats)
         if frame.truncated_rays:
             self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays hit the step limit; "
                                      "raise the step or Max Steps")
 
-    def _write_result(self, frame, width, height):
+    def update_render_passes(self, scene=None, renderlayer=None):
+        """Declare VolRay's passes so the compositor and multilayer EXR output see them."""
+        self.register_pass(scene, renderlayer, "Combined", 4, "RGBA", "COLOR")
+        if renderlayer.use_pass_z:
+            self.register_pass(scene, renderlayer, "Depth", 1, "Z", "VALUE")
+        self.register_pass(scene, renderlayer, SAMPLES_PASS, 1, "X", "VALUE")
+
+    def _write_result(self, frame, width, height, view, projection):
+        self.add_pass(SAMPLES_PASS, 1, "X")
         result = self.begin_result(0, 0, width, height)
         layer = result.layers[0]
         layer.passes["Combined"].rect = frame.color.reshape(-1, 4)
         depth_pass = layer.passes.find_by_name("Depth", "")
         if depth_pass is not None:
-            depth = np.where(frame.depth >= 0.0, frame.depth, np.float32(1e10))
-            depth_pass.rect = depth.reshape(-1, 1)
+            depth_pass.rect = camera_depth(frame.depth, view, projection).reshape(-1, 1)
+        samples_pass = layer.passes.find_by_name(SAMPLES_PASS, "")
+        if samples_pass is not None:
+            samples_pass.rect = frame.samples.reshape(-1, 1)
         self.end_result(result)
 
     def view_update(self, context, depsgraph):

@@ -4,6 +4,8 @@ Nothing here runs at import or register time except the ``load_pre`` handler, wh
 everything that belongs to the previous file.
 """
 
+from collections import OrderedDict
+
 import bpy
 
 from .. import gpu_shaders
@@ -11,7 +13,13 @@ from .data_cache import DataCache
 
 _volumes: dict = {}
 _luts: dict = {}
+_tables: "OrderedDict" = OrderedDict()
+#: Derived resources kept per kind: TF edits make new keys, old ones age out.
+MAX_PER_KIND = 8
 _data_cache = None
+
+#: How many times each kind of resource was built (tests prove nothing is rebuilt when unchanged).
+build_counts: dict = {}
 
 
 def data_cache() -> DataCache:
@@ -31,6 +39,7 @@ def gpu_volume(key, array):
     if entry is None:
         entry = upload_volume(array)
         _volumes[key] = entry
+        build_counts["volume"] = build_counts.get("volume", 0) + 1
     return entry
 
 
@@ -43,17 +52,38 @@ def gpu_lut(key, bake):
         lut = bake()
         entry = upload_lut(lut.table, lut.domain)
         _luts[key] = entry
+        while len(_luts) > MAX_PER_KIND:
+            del _luts[next(iter(_luts))]
+        build_counts["lut"] = build_counts.get("lut", 0) + 1
+    return entry
+
+
+def cached(kind: str, key, factory):
+    """Any other derived resource (pre-integration table, occupancy, macro grid) by content key."""
+    full_key = (kind, key)
+    entry = _tables.get(full_key)
+    if entry is None:
+        entry = factory()
+        _tables[full_key] = entry
+        build_counts[kind] = build_counts.get(kind, 0) + 1
+        same_kind = [k for k in _tables if k[0] == kind]
+        for old in same_kind[:-MAX_PER_KIND]:
+            del _tables[old]
+    else:
+        _tables.move_to_end(full_key)
     return entry
 
 
 def stats() -> dict:
-    return {"volumes": len(_volumes), "luts": len(_luts), "shaders": len(gpu_shaders.compiled_variants()),
+    return {"volumes": len(_volumes), "luts": len(_luts), "tables": len(_tables),
+            "shaders": len(gpu_shaders.compiled_variants()),
             "volume_bytes": sum(v.gpu_bytes for v in _volumes.values())}
 
 
 def free_all():
     _volumes.clear()
     _luts.clear()
+    _tables.clear()
     gpu_shaders.free_shaders()
     if _data_cache is not None:
         _data_cache.clear()

@@ -9,6 +9,10 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 
 MODE_ITEMS = (
     ("composite", "Composite", "Emission-absorption integral with the transfer function"),
+    ("mip", "Maximum Intensity", "Colour of the largest value along each ray"),
+    ("minip", "Minimum Intensity", "Colour of the smallest value along each ray"),
+    ("average", "Average", "Colour of the mean value along each ray"),
+    ("iso", "Isosurface", "First surface where the value reaches the isovalue, shaded with a headlight"),
 )
 
 
@@ -40,6 +44,17 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
         items=MODE_ITEMS,
         default="composite",
     )
+    isovalue: FloatProperty(
+        name="Isovalue",
+        description="Data value of the surface drawn in Isosurface mode, in data units",
+        default=0.5,
+    )
+    shading: BoolProperty(
+        name="Gradient Shading",
+        description="Shade composite samples with a headlight on the data gradient (costs about 6 extra fetches "
+                    "per visible sample; off costs nothing)",
+        default=False,
+    )
 
 
 class VolRayRenderSettings(bpy.types.PropertyGroup):
@@ -62,6 +77,17 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
     jitter_viewport: BoolProperty(
         name="Jitter in Viewport",
         description="Offset each pixel's first sample in the viewport",
+        default=True,
+    )
+    preintegrated: BoolProperty(
+        name="Pre-Integration",
+        description="Integrate each segment exactly between its two end values (a table rebuilt when the TF or step "
+                    "changes): sharp transfer functions need 8-16x fewer samples for the same error",
+        default=False,
+    )
+    skipping: BoolProperty(
+        name="Empty-Space Skipping",
+        description="Jump over macro cells the transfer function makes fully transparent (changes no pixel)",
         default=True,
     )
     max_steps: IntProperty(

@@ -46,24 +46,103 @@ def volray_objects(depsgraph):
             yield obj, _matrix(instance.matrix_world)
 
 
-def _default_tf(volume):
+def _default_tf(volume, key=None):
+    """Grayscale ramp over the data's 0.5-99.5 % range (computed once per data key)."""
     from . import transfer_function, windowing
 
-    lo, hi = windowing.data_range(volume.array, percentiles=(0.5, 99.5))
-    return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
+    def make():
+        lo, hi = windowing.data_range(volume.array, percentiles=(0.5, 99.5))
+        return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
+
+    return make() if key is None else gpu_cache.cached("default_tf", key, make)
 
 
-def object_tf(obj, volume):
+def object_tf(obj, volume, key=None):
+    """The object's TF: its JSON if set, else the default over the data's robust range."""
     from . import transfer_function
 
     text = obj.volray.tf_json
     if not text:
-        return _default_tf(volume)
+        return _default_tf(volume, key)
     try:
         return transfer_function.from_json(text)
     except ValueError as exc:
         raise SceneVolumeError(f"{obj.name}: its VolRay transfer function is invalid ({exc}); "
                                "reset it from a preset") from exc
+
+
+@dataclass
+class _SceneVolume:
+    obj: object
+    matrix_world: np.ndarray
+    key: tuple
+    volume: object
+    world_voxel: float
+
+
+def _load(obj, matrix_world) -> _SceneVolume:
+    import bpy
+
+    settings = obj.volray
+    if not settings.source_path:
+        raise SceneVolumeError(f"{obj.name}: no VolRay source file is set; import a volume or set its path")
+    try:
+        options = json.loads(settings.read_options or "{}")
+    except json.JSONDecodeError as exc:
+        raise SceneVolumeError(f"{obj.name}: read options are not valid JSON ({exc})") from exc
+    path = bpy.path.abspath(settings.source_path)
+    try:
+        key, volume = gpu_cache.data_cache().get(path, options)
+    except (OSError, ValueError) as exc:
+        raise SceneVolumeError(f"{obj.name}: cannot read {path!r}: {exc}") from exc
+    return _SceneVolume(obj, matrix_world, key, volume, world_voxel_length(matrix_world, volume.index_to_object))
+
+
+def object_features(obj_settings, render_settings) -> tuple:
+    """Shader features for one object: only what it uses is compiled in."""
+    if obj_settings.mode != "composite":
+        return ()
+    features = []
+    if render_settings.preintegrated:
+        features.append("preintegrated")
+    if render_settings.skipping:
+        features.append("skipping")
+    if obj_settings.shading:
+        features.append("shading")
+    return tuple(features)
+
+
+def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem:
+    from . import gpu_renderer
+    from .preintegration import build_preintegration_table
+    from .skipping import build_macro_grid, occupancy
+
+    settings = sv.obj.volray
+    tf = object_tf(sv.obj, sv.volume, sv.key)
+    tf_key = (tf.content_hash(), sv.world_voxel)
+    lut = gpu_cache.cached("lut", tf_key, lambda: tf.bake(voxel_size=sv.world_voxel))
+    features = object_features(settings, render_settings)
+    item = DrawItem(gpu_cache.gpu_volume(sv.key, sv.volume.array), gpu_cache.gpu_lut(tf_key, lambda: lut),
+                    sv.matrix_world @ sv.volume.texture_to_object, settings.mode, features,
+                    isovalue=settings.isovalue, macro_cell=gpu_renderer.MACRO_CELL)
+    if "preintegrated" in features:
+        size = gpu_renderer.PREINTEGRATION_SIZE
+
+        def preint():
+            small = tf.bake(size=size, voxel_size=sv.world_voxel)
+            table = build_preintegration_table(small.table[:, :3].astype(np.float64),
+                                               small.table[:, 3].astype(np.float64), step_world,
+                                               lo=small.domain[0], hi=small.domain[1])
+            return gpu_renderer.upload_preintegration(table)
+
+        item.preintegration = gpu_cache.cached("preintegration", (tf_key, step_world, size), preint)
+    if "skipping" in features:
+        cell = gpu_renderer.MACRO_CELL
+        grid = gpu_cache.cached("macro_grid", (sv.key, cell), lambda: build_macro_grid(sv.volume.array, cell))
+        item.occupancy = gpu_cache.cached(
+            "occupancy", (sv.key, tf_key, cell),
+            lambda: gpu_renderer.upload_occupancy(occupancy(grid, lut.table[:, 3], lut.domain)))
+    return item
 
 
 def collect_draw_items(depsgraph, step_voxels: float):
@@ -72,31 +151,10 @@ def collect_draw_items(depsgraph, step_voxels: float):
     The step is ``step_voxels`` times the smallest world voxel length over the volumes, so
     every volume is sampled at least that finely.
     """
-    items = []
-    voxel_lengths = []
-    for obj, matrix_world in volray_objects(depsgraph):
-        settings = obj.volray
-        if not settings.source_path:
-            raise SceneVolumeError(f"{obj.name}: no VolRay source file is set; import a volume or set its path")
-        try:
-            options = json.loads(settings.read_options or "{}")
-        except json.JSONDecodeError as exc:
-            raise SceneVolumeError(f"{obj.name}: read options are not valid JSON ({exc})") from exc
-        import bpy
-
-        path = bpy.path.abspath(settings.source_path)
-        try:
-            key, volume = gpu_cache.data_cache().get(path, options)
-        except (OSError, ValueError) as exc:
-            raise SceneVolumeError(f"{obj.name}: cannot read {path!r}: {exc}") from exc
-        world_voxel = world_voxel_length(matrix_world, volume.index_to_object)
-        tf = object_tf(obj, volume)
-        gpu_vol = gpu_cache.gpu_volume(key, volume.array)
-        lut = gpu_cache.gpu_lut((tf.content_hash(), world_voxel), lambda: tf.bake(voxel_size=world_voxel))
-        items.append(DrawItem(gpu_vol, lut, matrix_world @ volume.texture_to_object, settings.mode))
-        voxel_lengths.append(world_voxel)
-    step_world = step_voxels * min(voxel_lengths) if voxel_lengths else 1.0
-    return items, step_world
+    volumes = [_load(obj, matrix_world) for obj, matrix_world in volray_objects(depsgraph)]
+    step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
+    render_settings = depsgraph.scene.volray
+    return [_draw_item(sv, render_settings, step_world) for sv in volumes], step_world
 
 
 def march_settings(scene, step_world: float, viewport: bool) -> MarchSettings:

@@ -19,18 +19,27 @@ def parse_args(argv):
     parser = argparse.ArgumentParser(prog="volray demo", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "out"), help="output folder (default: out/)")
     parser.add_argument("--size", type=int, default=512, help="image width and height in pixels (default 512)")
-    parser.add_argument("--preset", default="ct_bone", help="transfer-function preset (default ct_bone)")
+    parser.add_argument("--tf", default=str(ROOT / "samples" / "phantom_ct_tf.json"),
+                        help="transfer function: a VolRay TF JSON file or a preset name (default: the sample's TF)")
     return parser.parse_args(argv)
 
 
-def build_scene(bpy, volray, sample: Path, size: int, preset: str):
-    from volray.addon import objects, transfer_function, windowing  # noqa: F401 (package loaded by path)
+def load_tf(spec: str):
+    from volray.addon import transfer_function
+
+    if spec in transfer_function.PRESETS:
+        return transfer_function.preset(spec)
+    return transfer_function.load_json(spec)
+
+
+def build_scene(bpy, volray, sample: Path, size: int, tf):
+    from volray.addon import objects, transfer_function
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
-    tf = transfer_function.preset(preset)
     obj = objects.create_volume_object(scene.collection, "Phantom", str(sample), {},
                                        tf_json=transfer_function.to_json(tf))
+    obj.volray.shading = True
     centre, radius = _bounds_sphere(obj)
     cam_data = bpy.data.cameras.new("Camera")
     cam_data.lens = 50.0
@@ -38,7 +47,7 @@ def build_scene(bpy, volray, sample: Path, size: int, preset: str):
     cam_data.clip_end = radius * 20.0
     camera = bpy.data.objects.new("Camera", cam_data)
     scene.collection.objects.link(camera)
-    distance = radius / math.tan(cam_data.angle / 2.0) * 1.05
+    distance = radius / math.tan(cam_data.angle / 2.0) * 0.8
     direction = (0.55, -0.75, 0.35)
     norm = math.sqrt(sum(d * d for d in direction))
     from mathutils import Vector
@@ -51,6 +60,7 @@ def build_scene(bpy, volray, sample: Path, size: int, preset: str):
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = True
     scene.view_settings.view_transform = "Standard"
+    scene.volray.jitter = True  # seeded by frame: deterministic, no wood-grain rings
     return scene
 
 
@@ -89,7 +99,12 @@ def main(argv=None) -> int:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     sample = ensure_phantom(out / "samples")
-    scene = build_scene(bpy, volray, sample, args.size, args.preset)
+    try:
+        tf = load_tf(args.tf)
+    except (OSError, ValueError) as exc:
+        print(f"volray demo: cannot use transfer function {args.tf!r}: {exc}", file=sys.stderr)
+        return 1
+    scene = build_scene(bpy, volray, sample, args.size, tf)
     exr, png = out / "demo.exr", out / "demo.png"
     for stale in (exr, png):
         stale.unlink(missing_ok=True)
