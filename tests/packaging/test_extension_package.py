@@ -1,0 +1,60 @@
+"""Packaging through Blender's own extension tool: validate, build, install the zip, enable, render."""
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy", reason="packaging tests use Blender's extension tool from the bpy module")
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from tools.build_extension import build, validate  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def built_zip(tmp_path_factory):
+    return build(tmp_path_factory.mktemp("dist"))
+
+
+def test_manifest_validates_with_blenders_tool():
+    result = validate()
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Success" in result.stdout
+
+
+def test_zip_holds_the_extension_and_no_tests_or_data(built_zip):
+    names = zipfile.ZipFile(built_zip).namelist()
+    assert "blender_manifest.toml" in names and "__init__.py" in names
+    assert "gpu_shaders/main_frag.glsl" in names and "addon/engine.py" in names
+    assert "addon/readers/nrrd.py" in names
+    forbidden = ("tests/", "samples/", "tools/", "docs/", ".venv", ".ci/", "out/", ".git/")
+    assert not [n for n in names if n.startswith(forbidden)]
+    assert not [n for n in names if n.endswith((".raw", ".raw.gz", ".vdb", ".exr", ".pyc"))]
+    assert sum(zipfile.ZipFile(built_zip).getinfo(n).file_size for n in names) < 2_000_000
+
+
+def test_installed_zip_enables_and_renders_in_a_fresh_process(built_zip, tmp_path):
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
+    script = Path(__file__).with_name("install_and_render.py")
+    result = subprocess.run([sys.executable, str(script), str(built_zip), str(ROOT), str(tmp_path)],
+                            capture_output=True, text=True, env=env, timeout=300, cwd=str(tmp_path))
+    lines = [ln for ln in result.stdout.splitlines() if ln.startswith("SUMMARY ")]
+    assert result.returncode == 0 and lines, result.stdout[-3000:] + result.stderr[-3000:]
+    summary = json.loads(lines[-1][len("SUMMARY "):])
+    assert summary["install"] == ["FINISHED"] and summary["enabled"]
+    assert summary["unregistered"] and summary["re_registered"]
+    assert str(tmp_path / "user") in summary["module_file"], "must run the installed copy, not the repository"
+    assert summary["errors"] == []
+    import OpenEXR
+
+    with OpenEXR.File(summary["exr"]) as f:
+        rgba = np.asarray(f.channels()["RGBA"].pixels)
+    assert rgba.shape == (64, 64, 4) and np.isfinite(rgba).all()
+    assert rgba[..., 3].max() > 0.5 and (rgba[..., 3] > 0.01).mean() > 0.05, "the phantom must be visible"
