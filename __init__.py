@@ -3,11 +3,11 @@
 The extension registers its modules in one ordered list and unregisters them in reverse.
 """
 
-from .addon import properties, engine, gpu_cache, panels
+from .addon import properties, engine, gpu_cache, panels, viewport
 from .operators import import_ops
 
 # Order matters: properties before anything that reads them; unregister runs in reverse.
-_MODULES = (properties, gpu_cache, engine, import_ops, panels)
+_MODULES = (properties, gpu_cache, engine, viewport, import_ops, panels)
 
 
 def register():

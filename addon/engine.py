@@ -50,9 +50,16 @@ def camera_depth(ray_t: np.ndarray, view, projection) -> np.ndarray:
 
 
 def draw_scene(depsgraph, view, projection, width, height, viewport: bool) -> gpu_renderer.FrameResult:
-    """The one drawing function for render() and view_draw()."""
+    """The one drawing function for render(), view_draw() and the viewport overlay."""
+    return draw_scene_items(depsgraph, view, projection, width, height, viewport)
+
+
+def draw_scene_items(depsgraph, view, projection, width, height, viewport: bool, scene_depth=None):
+    """``draw_scene`` with an optional depth texture of opaque geometry that ends the rays."""
     scene = depsgraph.scene
     items, step_world = scene_volumes.collect_draw_items(depsgraph, scene.volray.step_voxels)
+    if scene_depth is not None:
+        items = gpu_renderer.with_scene_depth(items, scene_depth)
     march = scene_volumes.march_settings(scene, step_world, viewport)
     frame = gpu_renderer.render_frame(items, view, projection, width, height, march)
     frame.stats.update(step_world=step_world, volumes=len(items))

@@ -34,6 +34,7 @@ class VolrayParams(ctypes.Structure):
         ("frame", Vec4),
         ("mode_params", Vec4),
         ("macro", Vec4),
+        ("ndc_to_world", Mat4),
     ]
 
 
@@ -85,4 +86,5 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     p.frame = _vec4((width, height, march.jitter_seed, march.depth_threshold))
     p.mode_params = _vec4((march.isovalue, march.ambient, gradient_floor))
     p.macro = _vec4(tuple(float(c) for c in macro_cell))
+    p.ndc_to_world = _mat4(np.linalg.inv(np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64)))
     return p

@@ -90,6 +90,23 @@ def upload_preintegration(table) -> GpuLut:
     return GpuLut(texture, (table.lo, table.hi), n)
 
 
+def upload_scene_depth(depth: np.ndarray):
+    """R32F texture of a window-space depth buffer ``[H, W]`` in [0, 1] (1 = nothing drawn)."""
+    import gpu
+
+    height, width = depth.shape
+    data = np.ascontiguousarray(depth, dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((width, height), format="R32F", data=gpu.types.Buffer("FLOAT", data.size, data))
+    texture.filter_mode(False)
+    return texture
+
+
+def with_scene_depth(items, depth_texture):
+    """Copies of the draw items whose rays end at opaque geometry (the 'scene_depth' feature)."""
+    return [replace(it, features=tuple(sorted(set(it.features) | {"scene_depth"})), scene_depth=depth_texture)
+            for it in items]
+
+
 def upload_occupancy(occupancy: np.ndarray):
     """3D R8 texture of macro-cell occupancy (0/1), read with texelFetch (no filtering)."""
     import gpu
@@ -118,6 +135,7 @@ class DrawItem:
     occupancy: object = None
     macro_cell: int = 8
     isovalue: float = 0.0
+    scene_depth: object = None  # R32F window-depth texture [0, 1]; rays end there
 
 
 @dataclass
@@ -150,6 +168,10 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
         raise ValueError("the 'preintegrated' feature needs a pre-integration table on the draw item")
     if "skipping" in item.features and item.occupancy is None:
         raise ValueError("the 'skipping' feature needs an occupancy grid on the draw item")
+    if "scene_depth" in item.features and item.scene_depth is None:
+        raise ValueError("the 'scene_depth' feature needs a depth texture on the draw item")
+    if item.preintegration is not None and tuple(item.preintegration.domain) != tuple(item.lut.domain):
+        raise ValueError("the pre-integration table must span the LUT's domain")
     march = replace(march, isovalue=item.isovalue)
     params = pack_params(view, projection, width, height, item.texture_to_world,
                          (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march,
@@ -173,6 +195,8 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
             shader.uniform_sampler("preint_tx", item.preintegration.texture)
         if item.occupancy is not None and "skipping" in item.features:
             shader.uniform_sampler("occupancy_tx", item.occupancy)
+        if "scene_depth" in item.features:
+            shader.uniform_sampler("scene_depth_tx", item.scene_depth)
         batch.draw(shader)
         rgba = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT"), (height, width, 4))
         aux_px = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 1, "FLOAT"), (height, width, 4))

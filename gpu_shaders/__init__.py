@@ -26,10 +26,11 @@ MODES = {
     "fetch_only": "march_fetch.glsl",  # benchmark: the practical fetch limit, not a user mode
 }
 #: Optional features per mode.
-MODE_FEATURES = {
-    "composite": frozenset({"preintegrated", "skipping", "shading"}),
-}
-_FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl"}
+_ALL_MODES = frozenset({"scene_depth"})  # rays end at opaque geometry (viewport overlay)
+MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
+MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading"}
+_FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl",
+                 "scene_depth": "scene_depth_lib.glsl"}
 
 _cache: dict = {}
 
@@ -86,6 +87,8 @@ def _create_info(key: tuple):
         info.sampler(2, "FLOAT_2D", "preint_tx")
     if "skipping" in features:
         info.sampler(3, "FLOAT_3D", "occupancy_tx")
+    if "scene_depth" in features:
+        info.sampler(4, "FLOAT_2D", "scene_depth_tx")
     info.vertex_in(0, "VEC2", "pos")
     info.fragment_out(0, "VEC4", "out_color")
     info.fragment_out(1, "VEC4", "out_aux")

@@ -3,8 +3,12 @@
 
 void main()
 {
-  Ray ray = pixel_ray(pixel_ndc(gl_FragCoord.xy));
+  vec2 ndc = pixel_ndc(gl_FragCoord.xy);
+  Ray ray = pixel_ray(ndc);
   vec2 span = ray_box_intersect(ray);
+#ifdef VOLRAY_SCENE_DEPTH
+  span.y = min(span.y, scene_depth_t(ray, ndc));
+#endif
   if (!(span.x < span.y)) {
     out_color = vec4(0.0);
     out_aux = vec4(-1.0, 0.0, 0.0, 0.0);

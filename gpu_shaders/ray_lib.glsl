@@ -5,6 +5,7 @@ struct Ray {
   vec3 origin_tx; /* texture-space point at t = 0 */
   vec3 dir_tx;    /* texture-space displacement per world unit */
   vec3 dir_ws;    /* unit world direction (for shading) */
+  vec3 near_ws;   /* world point at t = 0 (on the near plane) */
 };
 
 vec2 pixel_ndc(vec2 frag_coord)
@@ -21,6 +22,7 @@ Ray pixel_ray(vec2 ndc)
   ray.origin_tx = (params.world_to_texture * vec4(near_ws, 1.0)).xyz;
   ray.dir_tx = mat3(params.world_to_texture) * dir_ws;
   ray.dir_ws = dir_ws;
+  ray.near_ws = near_ws;
   return ray;
 }
 

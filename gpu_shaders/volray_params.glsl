@@ -16,4 +16,5 @@ struct VolrayParams {
   vec4 frame;       /* x: width, y: height, z: jitter seed, w: depth opacity threshold */
   vec4 mode_params; /* x: isovalue (data units), y: ambient share of shading, z: zero-gradient floor */
   vec4 macro;       /* xyz: macro-cell size in voxels, w: unused */
+  mat4 ndc_to_world; /* inverse(projection * view): only the scene-depth feature uses it */
 };

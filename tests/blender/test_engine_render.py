@@ -165,3 +165,37 @@ def test_modes_render_through_engine(volray, tmp_path):
             hit = image[..., 3] > 0.5
             assert hit.sum() > 100
             np.testing.assert_allclose(image[hit][:, :3], np.broadcast_to(CHAT, (hit.sum(), 3)), atol=1e-4)
+
+
+def test_viewport_drawing_function_gives_render_pixels(volray, tmp_path):
+    """view_draw() and the overlay call engine.draw_scene with the view's matrices; with the
+    camera's matrices it must give exactly the pixels F12 wrote (no viewport exists headless)."""
+    from gpu_harness import run_on_gpu
+
+    from volray.addon.engine import camera_matrices, draw_scene
+
+    scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
+    scene.volray.jitter = scene.volray.jitter_viewport = False
+    image, _ = render_to_exr(scene, tmp_path / "f12.exr")
+    camera = scene.camera
+
+    def job():
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        view, projection = camera_matrices(depsgraph, camera, W, H)
+        return draw_scene(depsgraph, view, projection, W, H, viewport=True)
+
+    frame = run_on_gpu(job)
+    np.testing.assert_array_equal(frame.color, image)
+
+
+def test_overlay_only_in_solid_and_material_preview(volray):
+    from types import SimpleNamespace
+
+    from volray.addon.viewport import overlay_wanted
+
+    def space(kind):
+        return SimpleNamespace(type="VIEW_3D", shading=SimpleNamespace(type=kind))
+
+    assert overlay_wanted(space("SOLID")) and overlay_wanted(space("MATERIAL"))
+    assert not overlay_wanted(space("RENDERED")) and not overlay_wanted(space("WIREFRAME"))
+    assert not overlay_wanted(None) and not overlay_wanted(SimpleNamespace(type="IMAGE_EDITOR"))

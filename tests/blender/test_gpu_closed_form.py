@@ -145,3 +145,37 @@ def test_samples_counted_per_pixel(cameras):
     expected = np.where(hit, np.ceil((t1 - t0) / step), 0)
     interior = ~edge_mask(closed_form_box(view, projection, 40, 32, np.eye(4), 0.5))
     assert np.abs(frame.samples - expected)[interior].max() <= 1
+
+
+def test_scene_depth_ends_rays_at_opaque_geometry(cameras):
+    """A depth buffer of an opaque plane through the box: the closed form with the chord cut there."""
+    from volray.addon import gpu_renderer
+    from volray.addon.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
+    from volray.addon.gpu_params import MarchSettings
+
+    view, projection = cameras["outside"]
+    width, height, kappa = 40, 32, 3.0
+    origins, dirs = pixel_rays(view, projection, width, height)
+    # Plane y = 0.45 (world), facing the camera: t where each ray meets it.
+    t_plane = (0.45 - origins[..., 1]) / dirs[..., 1]
+    points = origins + t_plane[..., None] * dirs
+    clip = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1) @ (projection @ view).T
+    window_depth = np.where(t_plane > 0, (clip[..., 2] / clip[..., 3] + 1.0) / 2.0, 1.0)
+    t0, t1, hit = ray_box_intersect(*world_rays_to_texture(origins, dirs, np.eye(4)))
+    chord = np.where(hit, np.clip(np.minimum(t1, t_plane) - t0, 0.0, None), 0.0)
+    alpha = -np.expm1(-kappa * chord)
+    expected = np.concatenate([alpha[..., None] * CHAT, alpha[..., None]], axis=-1)
+
+    def job():
+        volume = gpu_renderer.upload_volume(np.full((6, 7, 5), 3.0, np.float32))
+        lut = gpu_renderer.upload_lut(np.tile([[*CHAT, kappa]], (8, 1)).astype(np.float32), (0.0, 10.0))
+        items = gpu_renderer.with_scene_depth([gpu_renderer.DrawItem(volume, lut, np.eye(4))],
+                                              gpu_renderer.upload_scene_depth(window_depth))
+        return gpu_renderer.render_frame(items, view, projection, width, height, MarchSettings(0.05, early_termination=1.0))
+
+    frame = run_on_gpu(job)
+    unclipped = closed_form_box(view, projection, width, height, np.eye(4), kappa)
+    assert np.abs(unclipped - expected).max() > 0.2, "the plane must actually hide part of the volume"
+    err = np.abs(frame.color - expected).max(axis=-1)
+    edge = edge_mask(expected) | edge_mask(unclipped)
+    assert err[~edge].max() < 1e-3, err[~edge].max()  # float32 unprojection of the depth buffer
