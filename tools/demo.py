@@ -125,5 +125,20 @@ def main(argv=None) -> int:
     return 0
 
 
+def run() -> int:
+    """main() with every failure turned into one clear line (VOLRAY_DEBUG=1 shows the traceback)."""
+    import os
+    import traceback
+
+    try:
+        return main()
+    except Exception as exc:  # the demo's promise: exit 1 with a message, never a bare traceback
+        if os.environ.get("VOLRAY_DEBUG"):
+            traceback.print_exc()
+        print(f"volray demo: failed: {type(exc).__name__}: {exc} (VOLRAY_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return 1
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run())

@@ -15,8 +15,8 @@ STD140_SIZES = {"vec4": 16, "mat4": 64}
 
 
 def glsl_members():
-    body = re.search(r"struct VolrayParams\s*{(.*?)};", GLSL.read_text(), re.S).group(1)
-    body = re.sub(r"/\*.*?\*/", "", body, flags=re.S)
+    body = re.search(r"struct VolrayParams\s*{(.*?)};", GLSL.read_text(), re.DOTALL).group(1)
+    body = re.sub(r"/\*.*?\*/", "", body, flags=re.DOTALL)
     return re.findall(r"(vec4|mat4)\s+(\w+)\s*;", body)
 
 
