@@ -35,6 +35,8 @@ class VolrayParams(ctypes.Structure):
         ("mode_params", Vec4),
         ("macro", Vec4),
         ("ndc_to_world", Mat4),
+        ("occupied_lo", Vec4),
+        ("occupied_hi", Vec4),
     ]
 
 
@@ -63,7 +65,8 @@ def _mat4(matrix: np.ndarray) -> Mat4:
 
 
 def pack_params(view, projection, width, height, texture_to_world, value_map, lut_domain, lut_size,
-                march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0) -> VolrayParams:
+                march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0,
+                occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))) -> VolrayParams:
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
@@ -87,4 +90,6 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     p.mode_params = _vec4((march.isovalue, march.ambient, gradient_floor))
     p.macro = _vec4(tuple(float(c) for c in macro_cell))
     p.ndc_to_world = _mat4(np.linalg.inv(np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64)))
+    p.occupied_lo = _vec4(occupied_bounds[0])
+    p.occupied_hi = _vec4(occupied_bounds[1])
     return p

@@ -136,6 +136,7 @@ class DrawItem:
     macro_cell: int = 8
     isovalue: float = 0.0
     scene_depth: object = None  # R32F window-depth texture [0, 1]; rays end there
+    occupied_bounds: tuple = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))  # with skipping: box of visible cells
 
 
 @dataclass
@@ -176,7 +177,8 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
     params = pack_params(view, projection, width, height, item.texture_to_world,
                          (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march,
                          macro_cell=(item.macro_cell,) * 3,
-                         preint_size=item.preintegration.size if item.preintegration else 0)
+                         preint_size=item.preintegration.size if item.preintegration else 0,
+                         occupied_bounds=item.occupied_bounds)
     ubo = gpu.types.GPUUniformBuf(bytes(params))
     color = gpu.types.GPUTexture((width, height), format="RGBA32F")
     aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
@@ -258,7 +260,7 @@ def bake_tables(tf, voxel_size: float, step_world: float, features=(), preint_si
 def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
                    features=(), isovalue=0.0, macro_cell=MACRO_CELL):
     """Upload everything one volume needs for a variant (uncached; scene drawing caches each part)."""
-    from .skipping import build_macro_grid, occupancy
+    from .skipping import build_macro_grid, occupancy, occupied_bounds
 
     lut, table = bake_tables(tf, voxel_size, step_world, features)
     item = DrawItem(upload_volume(array), upload_lut(lut.table, lut.domain), np.asarray(texture_to_world, np.float64),
@@ -267,5 +269,7 @@ def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size
         item.preintegration = upload_preintegration(table)
     if "skipping" in features:
         grid = build_macro_grid(array, macro_cell)
-        item.occupancy = upload_occupancy(occupancy(grid, lut.table[:, 3], lut.domain))
+        occ = occupancy(grid, lut.table[:, 3], lut.domain)
+        item.occupancy = upload_occupancy(occ)
+        item.occupied_bounds = occupied_bounds(occ, macro_cell, array.shape)
     return item

@@ -115,7 +115,7 @@ def object_features(obj_settings, render_settings) -> tuple:
 def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem:
     from . import gpu_renderer
     from .preintegration import build_preintegration_table
-    from .skipping import build_macro_grid, occupancy
+    from .skipping import build_macro_grid, occupancy, occupied_bounds
 
     settings = sv.obj.volray
     tf = object_tf(sv.obj, sv.volume, sv.key)
@@ -139,9 +139,10 @@ def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem
     if "skipping" in features:
         cell = gpu_renderer.MACRO_CELL
         grid = gpu_cache.cached("macro_grid", (sv.key, cell), lambda: build_macro_grid(sv.volume.array, cell))
-        item.occupancy = gpu_cache.cached(
-            "occupancy", (sv.key, tf_key, cell),
-            lambda: gpu_renderer.upload_occupancy(occupancy(grid, lut.table[:, 3], lut.domain)))
+        occ = gpu_cache.cached("occupancy", (sv.key, tf_key, cell), lambda: occupancy(grid, lut.table[:, 3], lut.domain))
+        item.occupancy = gpu_cache.cached("occupancy_gpu", (sv.key, tf_key, cell),
+                                          lambda: gpu_renderer.upload_occupancy(occ))
+        item.occupied_bounds = occupied_bounds(occ, cell, sv.volume.array.shape)
     return item
 
 

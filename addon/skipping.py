@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MacroGrid", "build_macro_grid", "occupancy", "range_max_table"]
+__all__ = ["MacroGrid", "build_macro_grid", "occupancy", "occupied_bounds", "range_max_table"]
 
 
 @dataclass(frozen=True)
@@ -114,3 +114,20 @@ def occupancy(grid: MacroGrid, lut_kappa: np.ndarray, lut_domain) -> np.ndarray:
     last = np.maximum(index(grid.maximum.ravel(), np.ceil), first)
     visible = _range_max(range_max_table(kappa), first, last) > 0.0
     return visible.reshape(grid.minimum.shape).astype(np.uint8)
+
+
+def occupied_bounds(occupancy_grid: np.ndarray, cell: int, shape_zyx) -> tuple:
+    """Texture-space box ``(lo_xyz, hi_xyz)`` around the visible macro cells; empty box if none.
+
+    >>> occ = np.zeros((2, 2, 2), np.uint8); occ[1, 0, 1] = 1
+    >>> occupied_bounds(occ, 4, (6, 8, 8))
+    ((0.5, 0.0, 0.6666666666666666), (1.0, 0.5, 1.0))
+    """
+    nz, ny, nx = shape_zyx
+    z, y, x = np.nonzero(occupancy_grid)
+    if x.size == 0:
+        return (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+    n = np.array([nx, ny, nz], dtype=np.float64)
+    lo = np.array([x.min(), y.min(), z.min()]) * cell / n
+    hi = np.minimum((np.array([x.max(), y.max(), z.max()]) + 1) * cell, n) / n
+    return tuple(lo.tolist()), tuple(hi.tolist())

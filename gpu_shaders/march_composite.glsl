@@ -13,23 +13,47 @@ March march(Ray ray, vec2 span, float jitter)
   float value_front = sample_volume(ray_point(ray, seg_front));
 #endif
   int iterations = 0;
-  while (seg_front < span.y) {
+  float t_end = span.y;
+#ifdef VOLRAY_SKIPPING
+  float occupied_until = -1.0; /* the current occupied macro cell ends here */
+  /* Outside the bounds of the visible cells every segment is empty: start at the last boundary
+   * before them and stop after them (seg_back still clamps to span.y, so lengths stay exact). */
+  vec2 visible = ray_aabb(ray, params.occupied_lo.xyz, params.occupied_hi.xyz);
+  if (!(visible.x < visible.y)) {
+    return m;
+  }
+  t_end = min(span.y, visible.y);
+  int k_visible = boundary_before(visible.x, span.x, dt, jitter);
+  if (k_visible >= k) {
+    k = k_visible + 1;
+    seg_front = span.x + (float(k_visible) + jitter) * dt;
+#  ifdef VOLRAY_PREINTEGRATED
+    value_front = sample_volume(ray_point(ray, seg_front));
+#  endif
+  }
+#endif
+  while (seg_front < t_end) {
     if (iterations >= max_iterations) {
       m.truncated = true;
       break;
     }
     iterations++;
 #ifdef VOLRAY_SKIPPING
-    float cell_exit;
-    if (macro_cell_empty(ray, seg_front, cell_exit)) {
-      int k_front = boundary_before(cell_exit, span.x, dt, jitter);
-      if (k_front >= k) {
-        k = k_front + 1;
-        seg_front = span.x + (float(k_front) + jitter) * dt;
+    if (seg_front >= occupied_until) {
+      float cell_exit;
+      if (macro_cell_empty(ray, seg_front, cell_exit)) {
+        int k_front = boundary_before(cell_exit, span.x, dt, jitter);
+        if (k_front >= k) {
+          k = k_front + 1;
+          seg_front = span.x + (float(k_front) + jitter) * dt;
 #  ifdef VOLRAY_PREINTEGRATED
-        value_front = sample_volume(ray_point(ray, seg_front));
+          value_front = sample_volume(ray_point(ray, seg_front));
 #  endif
-        continue;
+          continue;
+        }
+      }
+      else {
+        occupied_until = cell_exit;
       }
     }
 #endif

@@ -2,20 +2,18 @@
  * occupancy_tx holds, per macro cell, 1 where the TF gives any extinction over the cell's
  * value range (voxel range widened by the one-voxel trilinear footprint), else 0. */
 
-/* True when the point's macro cell is empty; then cell_exit is where the ray leaves it. */
+/* True when the point's macro cell is empty. cell_exit is where the ray leaves the cell either
+ * way, so an occupied cell is looked up once, not at every sample inside it. */
 bool macro_cell_empty(Ray ray, float t, out float cell_exit)
 {
   vec3 n = vec3(textureSize(volume_tx, 0));
   vec3 cell_tx = params.macro.xyz / n; /* size of a macro cell in texture units */
   vec3 p = ray_point(ray, t);
   ivec3 cell = clamp(ivec3(floor(p / cell_tx)), ivec3(0), textureSize(occupancy_tx, 0) - 1);
-  if (texelFetch(occupancy_tx, cell, 0).r > 0.0) {
-    return false;
-  }
   vec3 lo = vec3(cell) * cell_tx;
   vec3 hi = min(lo + cell_tx, vec3(1.0));
   cell_exit = ray_aabb(ray, lo, hi).y;
-  return true;
+  return texelFetch(occupancy_tx, cell, 0).r == 0.0;
 }
 
 /* Index of the last segment boundary at or before t_exit: the segments before it lie wholly

@@ -17,4 +17,6 @@ struct VolrayParams {
   vec4 mode_params; /* x: isovalue (data units), y: ambient share of shading, z: zero-gradient floor */
   vec4 macro;       /* xyz: macro-cell size in voxels, w: unused */
   mat4 ndc_to_world; /* inverse(projection * view): only the scene-depth feature uses it */
+  vec4 occupied_lo; /* skipping: texture-space bounds of the visible macro cells */
+  vec4 occupied_hi;
 };
