@@ -69,8 +69,8 @@ def uniform_box_scene(
     Examples
     --------
     >>> s = uniform_box_scene(shape=(1, 1, 2), kappa=1.0, spacing=(0.5, 1, 1))  # x extent 1
-    >>> s.exact(np.array([[-1.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))[0, 3].round(12)
-    np.float64(0.632120558829)
+    >>> float(s.exact(np.array([[-1.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))[0, 3].round(12))
+    0.632120558829
     """
     colour = np.asarray(colour, dtype=np.float64)
     m = _texture_to_world(shape, spacing, matrix_world)
@@ -242,8 +242,8 @@ def sphere_scene(n=32, radius=0.4, k0=4.0, colour=(0.3, 0.6, 0.9), size=1.0, mat
     Examples
     --------
     >>> s = sphere_scene(n=8, radius=0.5, k0=1.0)
-    >>> s.exact(np.array([[0.5, 0.5, -1.0]]), np.array([[0.0, 0.0, 1.0]]))[0, 3].round(12)  # tau = 2/3
-    np.float64(0.486582880967)
+    >>> float(s.exact(np.array([[0.5, 0.5, -1.0]]), np.array([[0.0, 0.0, 1.0]]))[0, 3].round(12))  # tau = 2/3
+    0.486582880967
     """
     h = size / n
     m_world = np.eye(4) if matrix_world is None else np.asarray(matrix_world, dtype=np.float64)

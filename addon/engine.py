@@ -5,6 +5,9 @@ Both call the same renderer core (``gpu_renderer.render_frame``) with the camera
 
 from __future__ import annotations
 
+import time
+from dataclasses import replace
+
 import bpy
 import numpy as np
 
@@ -14,6 +17,12 @@ from . import gpu_renderer, scene_volumes
 #: ``bpy.ops.render.render()`` returns FINISHED even when an engine reports an error.
 last_render_stats: dict = {}
 last_render_error: list = []
+#: Batch rendering (tools/batch_render.py) sets this to get the last frame's passes as arrays in
+#: ``last_render_passes`` ('color' [H, W, 4], 'depth' [H, W] Blender Z, 'samples' [H, W]; row 0 at the bottom).
+capture_passes: bool = False
+last_render_passes: dict = {}
+#: Scene ID property added to the frame number to seed the jitter (``volray render --seed``; 0 when absent).
+SEED_PROPERTY = "volray_jitter_seed_offset"
 
 #: Diagnostic pass: volume samples classified per pixel (skipped empty space is not counted).
 SAMPLES_PASS = "VolRay Samples"
@@ -61,6 +70,7 @@ def draw_scene_items(depsgraph, view, projection, width, height, viewport: bool,
     if scene_depth is not None:
         items = gpu_renderer.with_scene_depth(items, scene_depth)
     march = scene_volumes.march_settings(scene, step_world, viewport)
+    march = _with_seed_offset(march, scene)
     frame = gpu_renderer.render_frame(items, view, projection, width, height, march)
     frame.stats.update(step_world=step_world, volumes=len(items))
     return frame
@@ -86,14 +96,29 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
             self._fail("the scene has no active camera; add one or set Scene > Camera")
             return
         view, projection = camera_matrices(depsgraph, scene.camera, width, height)
+        self.update_progress(0.0)
+        if self.test_break():  # Esc, or a cancelled job: nothing is drawn or written
+            return
+        draw_start = time.perf_counter()
         try:
             frame = draw_scene(depsgraph, view, projection, width, height, viewport=False)
         except scene_volumes.SceneVolumeError as exc:
             self._fail(str(exc))
             return
-        self._write_result(frame, width, height, view, projection)
+        except Exception as exc:  # a shader compile error or out of memory: report it, leave the scene as it is
+            # (an exception escaping render() also crashes Blender 5.0 with the GPU context held)
+            self._fail(f"rendering failed: {type(exc).__name__}: {exc}")
+            return
+        draw_seconds = time.perf_counter() - draw_start
+        if self.test_break():
+            return
+        self._write_result(frame, width, height, view, projection, _stamp_fields(depsgraph, frame))
+        self.update_progress(1.0)
+        # Reading, table baking, GPU upload and read-back: the draw's time outside ray casting and compiling.
+        setup_seconds = max(draw_seconds - frame.seconds - frame.stats.get("compile_seconds", 0.0), 0.0)
         last_render_stats.update(seconds=frame.seconds, samples=frame.total_samples,
-                                 truncated_rays=frame.truncated_rays, width=width, height=height, **frame.stats)
+                                 truncated_rays=frame.truncated_rays, width=width, height=height,
+                                 draw_seconds=draw_seconds, setup_seconds=setup_seconds, **frame.stats)
         if frame.truncated_rays:
             self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays hit the step limit; "
                                      "raise the step or Max Steps")
@@ -105,18 +130,24 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
             self.register_pass(scene, renderlayer, "Depth", 1, "Z", "VALUE")
         self.register_pass(scene, renderlayer, SAMPLES_PASS, 1, "X", "VALUE")
 
-    def _write_result(self, frame, width, height, view, projection):
+    def _write_result(self, frame, width, height, view, projection, stamp_fields=None):
         self.add_pass(SAMPLES_PASS, 1, "X")
         result = self.begin_result(0, 0, width, height)
         layer = result.layers[0]
         layer.passes["Combined"].rect = frame.color.reshape(-1, 4)
+        depth = camera_depth(frame.depth, view, projection)
         depth_pass = layer.passes.find_by_name("Depth", "")
         if depth_pass is not None:
-            depth_pass.rect = camera_depth(frame.depth, view, projection).reshape(-1, 1)
+            depth_pass.rect = depth.reshape(-1, 1)
         samples_pass = layer.passes.find_by_name(SAMPLES_PASS, "")
         if samples_pass is not None:
             samples_pass.rect = frame.samples.reshape(-1, 1)
+        for name, value in (stamp_fields or {}).items():
+            result.stamp_data_add_field(name, value)  # written to image files when Output > Metadata is on
         self.end_result(result)
+        last_render_passes.clear()
+        if capture_passes:
+            last_render_passes.update(color=frame.color, depth=depth, samples=frame.samples)
 
     def view_update(self, context, depsgraph):
         pass
@@ -125,6 +156,29 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         from . import viewport
 
         viewport.draw_rendered_view(self, context, depsgraph)
+
+
+def _with_seed_offset(march, scene):
+    """Jitter seed = frame + the scene's ``SEED_PROPERTY`` (``volray render --seed``)."""
+    offset = int(scene.get(SEED_PROPERTY, 0))
+    return replace(march, jitter_seed=march.jitter_seed + offset) if offset else march
+
+
+def _stamp_fields(depsgraph, frame) -> dict:
+    """VolRay's metadata for the image files Blender writes (no timings, so files can be bit-identical)."""
+    from .batch import volray_version
+
+    scene = depsgraph.scene
+    modes, hashes = [], []
+    for obj, matrix_world in scene_volumes.volray_objects(depsgraph):
+        loaded = scene_volumes._load(obj, matrix_world)  # from the data cache: the draw just read it
+        modes.append(obj.volray.mode)
+        hashes.append(scene_volumes.object_tf(obj, loaded.volume, loaded.key).content_hash())
+    seed = scene.frame_current + int(scene.get(SEED_PROPERTY, 0))
+    return {"VolRay Version": volray_version(), "VolRay Engine": "gpu", "VolRay Mode": ",".join(modes),
+            "VolRay TF Hash": ",".join(hashes), "VolRay Step": f"{scene.volray.step_voxels:g} voxels",
+            "VolRay Step World": repr(float(frame.stats.get("step_world", 0.0))),
+            "VolRay Jitter": f"seed {seed}" if scene.volray.jitter else "off"}
 
 
 def get_panels():

@@ -18,6 +18,14 @@ __all__ = ["GpuVolume", "GpuLut", "DrawItem", "FrameResult", "upload_volume", "u
            "buffer_to_array"]
 
 
+def _linear_clamped(texture) -> None:
+    """Linear filtering, clamp to edge, where the API allows it (5.3); on 5.0 the shaders filter
+    by hand (``VOLRAY_MANUAL_FILTER``) and the default sampler already clamps to edge."""
+    if hasattr(texture, "filter_mode"):
+        texture.filter_mode(True)
+        texture.extend_mode("EXTEND")
+
+
 def buffer_to_array(buffer, shape) -> np.ndarray:
     """numpy copy of a ``gpu.types.Buffer`` in its memory order.
 
@@ -58,8 +66,7 @@ def upload_volume(array: np.ndarray) -> GpuVolume:
     del staging
     texture = gpu.types.GPUTexture((nx, ny, nz), format=plan.texture_format, data=buffer)
     del buffer
-    texture.filter_mode(True)
-    texture.extend_mode("EXTEND")
+    _linear_clamped(texture)
     return GpuVolume(texture, plan.scale, plan.offset, plan.texture_format, array.shape,
                      array.size * plan.bytes_per_voxel)
 
@@ -73,8 +80,7 @@ def upload_lut(table: np.ndarray, domain) -> GpuLut:
         raise ValueError(f"LUT must have shape (N >= 2, 4), got {table.shape}")
     buffer = gpu.types.Buffer("FLOAT", table.size, table.ravel())
     texture = gpu.types.GPUTexture(table.shape[0], format="RGBA32F", data=buffer)
-    texture.filter_mode(True)
-    texture.extend_mode("EXTEND")
+    _linear_clamped(texture)
     return GpuLut(texture, (float(domain[0]), float(domain[1])), table.shape[0])
 
 
@@ -85,8 +91,7 @@ def upload_preintegration(table) -> GpuLut:
     rgba = np.ascontiguousarray(table.as_rgba32())
     n = rgba.shape[0]
     texture = gpu.types.GPUTexture((n, n), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba.ravel()))
-    texture.filter_mode(True)
-    texture.extend_mode("EXTEND")
+    _linear_clamped(texture)
     return GpuLut(texture, (table.lo, table.hi), n)
 
 
@@ -97,7 +102,6 @@ def upload_scene_depth(depth: np.ndarray):
     height, width = depth.shape
     data = np.ascontiguousarray(depth, dtype=np.float32).ravel()
     texture = gpu.types.GPUTexture((width, height), format="R32F", data=gpu.types.Buffer("FLOAT", data.size, data))
-    texture.filter_mode(False)
     return texture
 
 
@@ -114,7 +118,6 @@ def upload_occupancy(occupancy: np.ndarray):
     cz, cy, cx = occupancy.shape
     data = np.ascontiguousarray(occupancy, dtype=np.float32).ravel()
     texture = gpu.types.GPUTexture((cx, cy, cz), format="R8", data=gpu.types.Buffer("FLOAT", data.size, data))
-    texture.filter_mode(False)
     return texture
 
 

@@ -67,9 +67,18 @@ def fragment_source(key: tuple) -> str:
     return "\n".join(f"/* ---- {name} ---- */\n{glsl_source(name)}" for name in names)
 
 
-def defines(key: tuple) -> dict:
+def hardware_filtering() -> bool:
+    """Whether textures can be switched to linear filtering from Python (Blender 5.3 yes, 5.0 no)."""
+    import gpu
+
+    return hasattr(gpu.types.GPUTexture, "filter_mode")
+
+
+def defines(key: tuple, manual_filter: bool = False) -> dict:
     mode, features = key
     out = {"VOLRAY_MODE_" + mode.upper(): "1"}
+    if manual_filter:
+        out["VOLRAY_MANUAL_FILTER"] = "1"
     out.update({"VOLRAY_" + f.upper(): "1" for f in features})
     return out
 
@@ -92,7 +101,7 @@ def _create_info(key: tuple):
     info.vertex_in(0, "VEC2", "pos")
     info.fragment_out(0, "VEC4", "out_color")
     info.fragment_out(1, "VEC4", "out_aux")
-    for name, value in defines(key).items():
+    for name, value in defines(key, manual_filter=not hardware_filtering()).items():
         info.define(name, value)
     info.vertex_source(glsl_source("fullscreen_vert.glsl"))
     info.fragment_source(fragment_source(key))
