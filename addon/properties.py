@@ -16,6 +16,12 @@ MODE_ITEMS = (
 )
 
 
+def _is_tf_tree(_settings, tree):
+    from .tf_nodes import TREE_IDNAME
+
+    return tree.bl_idname == TREE_IDNAME
+
+
 class VolRayObjectSettings(bpy.types.PropertyGroup):
     is_volume: BoolProperty(
         name="VolRay Volume",
@@ -43,6 +49,17 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
         description="How samples along a ray are combined",
         items=MODE_ITEMS,
         default="composite",
+    )
+    tf_tree: PointerProperty(
+        name="TF Tree",
+        description="VolRay transfer-function node tree this volume is rendered with (overrides Transfer Function)",
+        type=bpy.types.NodeTree,
+        poll=_is_tf_tree,
+    )
+    tf_histogram_log: BoolProperty(
+        name="Log Histogram",
+        description="Show the histogram's counts on a logarithmic scale (log10(1 + count))",
+        default=True,
     )
     isovalue: FloatProperty(
         name="Isovalue",

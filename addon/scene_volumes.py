@@ -58,9 +58,22 @@ def _default_tf(volume, key=None):
 
 
 def object_tf(obj, volume, key=None):
-    """The object's TF: its JSON if set, else the default over the data's robust range."""
+    """The object's TF: its node tree if set, else its JSON if set, else the default over the data's robust range.
+
+    A tree that became invalid renders with the last TF it evaluated to (its nodes show the
+    message); one that was never valid is an error.
+    """
     from . import transfer_function
 
+    tree = obj.volray.tf_tree
+    if tree is not None:
+        from . import tf_nodes
+
+        tf, error = tf_nodes.tree_tf_or_last_valid(tree)
+        if tf is None:
+            raise SceneVolumeError(f"{obj.name}: its VolRay transfer-function tree {tree.name!r} is invalid "
+                                   f"({error}); fix the node it names")
+        return tf
     text = obj.volray.tf_json
     if not text:
         return _default_tf(volume, key)

@@ -58,7 +58,9 @@ LUT_KINK_ERROR = 2.5e-4
 """Error bound ``lut_size`` sizes the table for, at the kinks of the piecewise-linear TF."""
 
 FORMAT_NAME = "volray-tf"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""Newest ``volray-tf`` version this VolRay reads. Version 2 added ``gradient_opacity_points``; a TF
+without them is still written as version 1, so older VolRays keep reading it."""
 
 
 class TransferFunctionError(ValueError):
@@ -145,7 +147,7 @@ def _finite(x, where):
     return value + 0.0  # -0.0 -> 0.0, so equal TFs serialise (and hash) equally
 
 
-def _points(points, where, width, value_range):
+def _points(points, where, width, value_range, position_range=(0.0, 1.0)):
     """Validate control points ``(t, value...)`` and return them as a tuple of float tuples."""
     if isinstance(points, np.ndarray):
         points = points.tolist()
@@ -158,8 +160,9 @@ def _points(points, where, width, value_range):
         if not isinstance(point, (list, tuple)) or len(point) != width:
             raise TransferFunctionError(f"{where}[{k}] must be a list of {width} numbers, got {point!r}")
         row = tuple(_finite(x, f"{where}[{k}][{i}]") for i, x in enumerate(point))
-        if not 0.0 <= row[0] <= 1.0:
-            raise TransferFunctionError(f"{where}[{k}]: position {row[0]!r} must be in [0, 1]")
+        if not position_range[0] <= row[0] <= position_range[1]:
+            lo_pos, hi_pos = (f"{x:g}" for x in position_range)
+            raise TransferFunctionError(f"{where}[{k}]: position {row[0]!r} must be in [{lo_pos}, {hi_pos}]")
         if out and row[0] <= out[-1][0]:
             raise TransferFunctionError(
                 f"{where}[{k}]: position {row[0]!r} must be greater than the previous one, {out[-1][0]!r} "
@@ -197,6 +200,12 @@ class TransferFunction:
     ref_unit : {'voxel', 'world'}
         Unit of ``ref_length``: world units, or voxels of the volume's spacing (``voxel_size``
         passed to ``classify`` and ``bake``).
+    gradient_opacity_points : tuple of (g, factor) or None
+        Optional opacity modulation by the gradient magnitude ``g = |grad v|`` in data units per
+        world unit (``g >= 0``, strictly increasing; ``factor`` in [0, 1], piecewise linear,
+        constant beyond the end points): ``alpha_ref(v, g) = alpha_ref(v) * factor(g)``. None
+        (the default) means no modulation, so a renderer needs no gradient (``needs_gradient``).
+        The 1D LUT (``bake``) does not contain it; ``classify(..., gradient_magnitude=g)`` does.
 
     Examples
     --------
@@ -214,6 +223,7 @@ class TransferFunction:
     invert: bool = False
     ref_length: float = 1.0
     ref_unit: str = "voxel"
+    gradient_opacity_points: tuple | None = None
 
     def __post_init__(self):
         # Normalising to plain tuples of floats makes the TF hashable and its JSON canonical.
@@ -235,6 +245,30 @@ class TransferFunction:
         set_field("ref_length", _check_ref_length(_finite(self.ref_length, "ref_length")))
         if self.ref_unit not in REF_UNITS:
             raise TransferFunctionError(f"ref_unit must be one of {', '.join(REF_UNITS)}, got {self.ref_unit!r}")
+        if self.gradient_opacity_points is not None:
+            set_field("gradient_opacity_points", _points(self.gradient_opacity_points, "gradient_opacity_points", 2,
+                                                         (0.0, 1.0), position_range=(0.0, math.inf)))
+
+    @property
+    def needs_gradient(self):
+        """Whether classification depends on the gradient magnitude (``gradient_opacity_points`` is set).
+
+        >>> TransferFunction().needs_gradient, TransferFunction(gradient_opacity_points=((0, 0), (5, 1))).needs_gradient
+        (False, True)
+        """
+        return self.gradient_opacity_points is not None
+
+    def gradient_factor(self, gradient_magnitude):
+        """Opacity factor in [0, 1] at gradient magnitudes (data units per world unit); 1 without modulation.
+
+        >>> TransferFunction(gradient_opacity_points=((0.0, 0.0), (10.0, 1.0))).gradient_factor([5.0, 20.0])
+        array([0.5, 1. ])
+        """
+        g = np.asarray(gradient_magnitude, dtype=np.float64)
+        if self.gradient_opacity_points is None:
+            return np.ones_like(g)
+        points = np.array(self.gradient_opacity_points)
+        return np.interp(g, points[:, 0], points[:, 1])
 
     @staticmethod
     def _checked_domain(domain):
@@ -303,7 +337,7 @@ class TransferFunction:
             raise TransferFunctionError(f"voxel_size must be a finite number > 0, got {voxel_size!r}")
         return self.ref_length * voxel_size
 
-    def classify(self, values, voxel_size=1.0):
+    def classify(self, values, voxel_size=1.0, gradient_magnitude=None):
         """Colour and extinction of data values, evaluated exactly (no table), in float64.
 
         Parameters
@@ -312,6 +346,10 @@ class TransferFunction:
             Data values (data units), any shape.
         voxel_size : float, optional
             World length of one voxel (the smallest spacing); used when ``ref_unit == 'voxel'``.
+        gradient_magnitude : array_like, optional
+            ``|grad v|`` per value (data units per world unit, broadcast with ``values``); the
+            opacity is multiplied by ``gradient_factor`` of it. Ignored when the TF has no
+            gradient opacity; without it the modulation is not applied.
 
         Returns
         -------
@@ -331,7 +369,10 @@ class TransferFunction:
         nan = np.isnan(t)
         t = np.where(nan, 0.0, t)
         rgb = self.color(t)
-        kappa = extinction_from_opacity(self.opacity(t), self.ref_length_world(voxel_size))
+        alpha = self.opacity(t)
+        if gradient_magnitude is not None and self.needs_gradient:
+            alpha = alpha * self.gradient_factor(gradient_magnitude)
+        kappa = extinction_from_opacity(alpha, self.ref_length_world(voxel_size))
         return np.where(nan[..., None], 0.0, rgb), np.where(nan, 0.0, kappa)
 
     # -- baking ----------------------------------------------------------------------------
@@ -448,7 +489,12 @@ class TransferFunction:
         >>> TransferFunction().content_hash() == TransferFunction(colormap="grayscale").content_hash()
         True
         """
-        return hashlib.sha256(_canonical_json(self).encode("utf-8")).hexdigest()
+        # Memoised: the TF is immutable, and draw code asks for the hash of the same TF every frame.
+        cached = self.__dict__.get("_content_hash")
+        if cached is None:
+            cached = hashlib.sha256(_canonical_json(self).encode("utf-8")).hexdigest()
+            object.__setattr__(self, "_content_hash", cached)
+        return cached
 
 
 @dataclass(frozen=True, eq=False)
@@ -517,7 +563,8 @@ class Lut:
 
 
 def _to_dict(tf):
-    d = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "domain": list(tf.domain), "gamma": tf.gamma}
+    version = 2 if tf.gradient_opacity_points is not None else 1  # the oldest version that holds the TF
+    d = {"format": FORMAT_NAME, "version": version, "domain": list(tf.domain), "gamma": tf.gamma}
     d["invert"] = tf.invert
     if tf.colormap is not None:
         d["colormap"] = tf.colormap
@@ -526,6 +573,8 @@ def _to_dict(tf):
     d["opacity_points"] = [list(p) for p in tf.opacity_points]
     d["ref_length"] = tf.ref_length
     d["ref_unit"] = tf.ref_unit
+    if tf.gradient_opacity_points is not None:
+        d["gradient_opacity_points"] = [list(p) for p in tf.gradient_opacity_points]
     return d
 
 
@@ -570,7 +619,8 @@ def to_json(tf, compact=False):
 
 
 _REQUIRED_KEYS = ("format", "version", "domain", "gamma", "invert", "opacity_points", "ref_length", "ref_unit")
-_KNOWN_KEYS = (*_REQUIRED_KEYS, "colormap", "color_points")
+_KNOWN_KEYS = (*_REQUIRED_KEYS, "colormap", "color_points", "gradient_opacity_points")
+_KEYS_SINCE_VERSION = {"gradient_opacity_points": 2}
 
 
 def _reject_constant(name):
@@ -606,8 +656,11 @@ def _check_header(doc):
     if version > FORMAT_VERSION:
         raise TransferFunctionError(
             f"version: the file has version {version}, written by a newer VolRay; this one reads "
-            f"version {FORMAT_VERSION}: update VolRay"
+            f"versions 1 to {FORMAT_VERSION}: update VolRay"
         )
+    for key, since in _KEYS_SINCE_VERSION.items():
+        if key in doc and version < since:
+            raise TransferFunctionError(f"{key}: needs version {since} or later, but the file says version {version}")
     if doc.get("colormap") is None and doc.get("color_points") is None:
         raise TransferFunctionError("missing key: one of colormap or color_points")
     for key in ("colormap", "ref_unit"):

@@ -340,8 +340,8 @@ def test_json_file_roundtrip(tmp_path):
 
 def test_json_future_version_error():
     doc = json.loads(to_json(TransferFunction()))
-    doc["version"] = 2
-    with pytest.raises(TransferFunctionError, match="version 2.*newer VolRay.*reads version 1"):
+    doc["version"] = 3  # version 2 (gradient opacity) is read since issue 6
+    with pytest.raises(TransferFunctionError, match="version 3.*newer VolRay.*reads versions 1 to 2"):
         from_json(json.dumps(doc))
 
 
