@@ -66,7 +66,7 @@ def _mat4(matrix: np.ndarray) -> Mat4:
 
 def pack_params(view, projection, width, height, texture_to_world, value_map, lut_domain, lut_size,
                 march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0,
-                occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))) -> VolrayParams:
+                occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), gradient_max=1.0) -> VolrayParams:
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
@@ -87,7 +87,7 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     p.lut_map = _vec4((lo, 1.0 / width_floor, preint_size))
     p.march = _vec4((march.step_world, 1.0 if march.jitter else 0.0, march.early_termination, march.max_steps))
     p.frame = _vec4((width, height, march.jitter_seed, march.depth_threshold))
-    p.mode_params = _vec4((march.isovalue, march.ambient, gradient_floor))
+    p.mode_params = _vec4((march.isovalue, march.ambient, gradient_floor, gradient_max))
     p.macro = _vec4(tuple(float(c) for c in macro_cell))
     p.ndc_to_world = _mat4(np.linalg.inv(np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64)))
     p.occupied_lo = _vec4(occupied_bounds[0])

@@ -95,6 +95,24 @@ def upload_preintegration(table) -> GpuLut:
     return GpuLut(texture, (table.lo, table.hi), n)
 
 
+GRADIENT_TABLE_SIZE = 256
+
+
+def bake_gradient_table(tf, size: int = GRADIENT_TABLE_SIZE):
+    """Factors of the TF's gradient-opacity function over [0, g_max] (g_max: its last point)."""
+    points = np.asarray(tf.gradient_opacity_points, dtype=np.float64)
+    g_max = max(float(points[-1, 0]), 1e-30)
+    factors = tf.gradient_factor(np.linspace(0.0, g_max, size))
+    return factors.astype(np.float32), g_max
+
+
+def upload_gradient_table(factors: np.ndarray):
+    import gpu
+
+    data = np.ascontiguousarray(factors, dtype=np.float32)
+    return gpu.types.GPUTexture(data.size, format="R32F", data=gpu.types.Buffer("FLOAT", data.size, data))
+
+
 def upload_scene_depth(depth: np.ndarray):
     """R32F texture of a window-space depth buffer ``[H, W]`` in [0, 1] (1 = nothing drawn)."""
     import gpu
@@ -140,6 +158,8 @@ class DrawItem:
     isovalue: float = 0.0
     scene_depth: object = None  # R32F window-depth texture [0, 1]; rays end there
     occupied_bounds: tuple = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))  # with skipping: box of visible cells
+    gradient_table: object = None  # with gradient_opacity: R32F 1D factors over [0, gradient_max]
+    gradient_max: float = 1.0
 
 
 @dataclass
@@ -172,6 +192,8 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
         raise ValueError("the 'preintegrated' feature needs a pre-integration table on the draw item")
     if "skipping" in item.features and item.occupancy is None:
         raise ValueError("the 'skipping' feature needs an occupancy grid on the draw item")
+    if "gradient_opacity" in item.features and item.gradient_table is None:
+        raise ValueError("the 'gradient_opacity' feature needs a gradient table on the draw item")
     if "scene_depth" in item.features and item.scene_depth is None:
         raise ValueError("the 'scene_depth' feature needs a depth texture on the draw item")
     if item.preintegration is not None and tuple(item.preintegration.domain) != tuple(item.lut.domain):
@@ -181,7 +203,7 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
                          (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march,
                          macro_cell=(item.macro_cell,) * 3,
                          preint_size=item.preintegration.size if item.preintegration else 0,
-                         occupied_bounds=item.occupied_bounds)
+                         occupied_bounds=item.occupied_bounds, gradient_max=item.gradient_max)
     ubo = gpu.types.GPUUniformBuf(bytes(params))
     color = gpu.types.GPUTexture((width, height), format="RGBA32F")
     aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
@@ -202,6 +224,8 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
             shader.uniform_sampler("occupancy_tx", item.occupancy)
         if "scene_depth" in item.features:
             shader.uniform_sampler("scene_depth_tx", item.scene_depth)
+        if "gradient_opacity" in item.features:
+            shader.uniform_sampler("gradient_tx", item.gradient_table)
         batch.draw(shader)
         rgba = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT"), (height, width, 4))
         aux_px = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 1, "FLOAT"), (height, width, 4))
@@ -270,6 +294,9 @@ def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size
                     mode=mode, features=tuple(features), isovalue=isovalue, macro_cell=macro_cell)
     if table is not None:
         item.preintegration = upload_preintegration(table)
+    if "gradient_opacity" in features:
+        factors, item.gradient_max = bake_gradient_table(tf)
+        item.gradient_table = upload_gradient_table(factors)
     if "skipping" in features:
         grid = build_macro_grid(array, macro_cell)
         occ = occupancy(grid, lut.table[:, 3], lut.domain)

@@ -93,7 +93,19 @@ class _SceneVolume:
     world_voxel: float
 
 
-def _load(obj, matrix_world) -> _SceneVolume:
+def _scene_frame() -> int:
+    """The frame being drawn: the context scene's (render() and the viewport run with it set)."""
+    import bpy
+
+    scene = getattr(bpy.context, "scene", None)
+    return int(scene.frame_current) if scene is not None else 1
+
+
+def _load(obj, matrix_world, frame: int | None = None) -> _SceneVolume:
+    """Read (through the data cache) the file an object draws; for a sequence, only the current frame's file.
+
+    ``frame`` defaults to the context scene's current frame.
+    """
     import bpy
 
     settings = obj.volray
@@ -103,7 +115,18 @@ def _load(obj, matrix_world) -> _SceneVolume:
         options = json.loads(settings.read_options or "{}")
     except json.JSONDecodeError as exc:
         raise SceneVolumeError(f"{obj.name}: read options are not valid JSON ({exc})") from exc
-    path = bpy.path.abspath(settings.source_path)
+    # A linked object's relative path is relative to its library's .blend, not to this file.
+    library = getattr(getattr(obj, "original", obj), "library", None)
+    path = bpy.path.abspath(settings.source_path, library=library)
+    if getattr(settings, "use_sequence", False):
+        from .sequences import frame_file
+
+        try:
+            path = frame_file(path, _scene_frame() if frame is None else frame, settings.frame_offset,
+                              settings.frame_mode)
+        except ValueError as exc:
+            raise SceneVolumeError(f"{obj.name}: cannot follow the sequence {path!r}: {exc}; fix the object's "
+                                   "VolRay source path or its frame settings") from exc
     try:
         key, volume = gpu_cache.data_cache().get(path, options)
     except (OSError, ValueError) as exc:
@@ -111,11 +134,13 @@ def _load(obj, matrix_world) -> _SceneVolume:
     return _SceneVolume(obj, matrix_world, key, volume, world_voxel_length(matrix_world, volume.index_to_object))
 
 
-def object_features(obj_settings, render_settings) -> tuple:
+def object_features(obj_settings, render_settings, tf=None) -> tuple:
     """Shader features for one object: only what it uses is compiled in."""
     if obj_settings.mode != "composite":
         return ()
     features = []
+    if tf is not None and tf.needs_gradient:
+        features.append("gradient_opacity")
     if render_settings.preintegrated:
         features.append("preintegrated")
     if render_settings.skipping:
@@ -134,7 +159,7 @@ def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem
     tf = object_tf(sv.obj, sv.volume, sv.key)
     tf_key = (tf.content_hash(), sv.world_voxel)
     lut = gpu_cache.cached("lut", tf_key, lambda: tf.bake(voxel_size=sv.world_voxel))
-    features = object_features(settings, render_settings)
+    features = object_features(settings, render_settings, tf)
     item = DrawItem(gpu_cache.gpu_volume(sv.key, sv.volume.array), gpu_cache.gpu_lut(tf_key, lambda: lut),
                     sv.matrix_world @ sv.volume.texture_to_object, settings.mode, features,
                     isovalue=settings.isovalue, macro_cell=gpu_renderer.MACRO_CELL)
@@ -149,6 +174,9 @@ def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem
             return gpu_renderer.upload_preintegration(table)
 
         item.preintegration = gpu_cache.cached("preintegration", (tf_key, step_world, size), preint)
+    if "gradient_opacity" in features:
+        factors, item.gradient_max = gpu_cache.cached("gradient_table", tf_key, lambda: gpu_renderer.bake_gradient_table(tf))
+        item.gradient_table = gpu_cache.cached("gradient_gpu", tf_key, lambda: gpu_renderer.upload_gradient_table(factors))
     if "skipping" in features:
         cell = gpu_renderer.MACRO_CELL
         grid = gpu_cache.cached("macro_grid", (sv.key, cell), lambda: build_macro_grid(sv.volume.array, cell))

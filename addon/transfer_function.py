@@ -348,8 +348,10 @@ class TransferFunction:
             World length of one voxel (the smallest spacing); used when ``ref_unit == 'voxel'``.
         gradient_magnitude : array_like, optional
             ``|grad v|`` per value (data units per world unit, broadcast with ``values``); the
-            opacity is multiplied by ``gradient_factor`` of it. Ignored when the TF has no
-            gradient opacity; without it the modulation is not applied.
+            extinction is multiplied by ``gradient_factor`` of it (for faint media the same as
+            scaling the opacity; scaling extinction is what the shader can do without a
+            ``log1p``, and it keeps the opacity-correction formula exact). Ignored when the TF
+            has no gradient opacity; without it the modulation is not applied.
 
         Returns
         -------
@@ -370,9 +372,9 @@ class TransferFunction:
         t = np.where(nan, 0.0, t)
         rgb = self.color(t)
         alpha = self.opacity(t)
-        if gradient_magnitude is not None and self.needs_gradient:
-            alpha = alpha * self.gradient_factor(gradient_magnitude)
         kappa = extinction_from_opacity(alpha, self.ref_length_world(voxel_size))
+        if gradient_magnitude is not None and self.needs_gradient:
+            kappa = kappa * self.gradient_factor(gradient_magnitude)
         return np.where(nan[..., None], 0.0, rgb), np.where(nan, 0.0, kappa)
 
     # -- baking ----------------------------------------------------------------------------

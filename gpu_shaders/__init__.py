@@ -28,9 +28,9 @@ MODES = {
 #: Optional features per mode.
 _ALL_MODES = frozenset({"scene_depth"})  # rays end at opaque geometry (viewport overlay)
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
-MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading"}
+MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading", "gradient_opacity"}
 _FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl",
-                 "scene_depth": "scene_depth_lib.glsl"}
+                 "scene_depth": "scene_depth_lib.glsl", "gradient_opacity": "gradient_opacity_lib.glsl"}
 
 _cache: dict = {}
 
@@ -98,6 +98,8 @@ def _create_info(key: tuple):
         info.sampler(3, "FLOAT_3D", "occupancy_tx")
     if "scene_depth" in features:
         info.sampler(4, "FLOAT_2D", "scene_depth_tx")
+    if "gradient_opacity" in features:
+        info.sampler(5, "FLOAT_1D", "gradient_tx")
     info.vertex_in(0, "VEC2", "pos")
     info.fragment_out(0, "VEC4", "out_color")
     info.fragment_out(1, "VEC4", "out_aux")

@@ -63,19 +63,27 @@ March march(Ray ray, vec2 span, float jitter)
 #ifdef VOLRAY_PREINTEGRATED
     float value_back = sample_volume(ray_point(ray, seg_back));
     vec4 seg = preintegrated_segment(value_front, value_back);
-    float opacity = segment_opacity(seg.a * (len / dt));
+    float optical_depth = seg.a * (len / dt);
     vec3 chat = seg.rgb;
     value_front = value_back;
 #else
     vec4 tf = classify(sample_volume(ray_point(ray, seg_front)));
-    float opacity = segment_opacity(tf.a * len);
+    float optical_depth = tf.a * len;
     vec3 chat = tf.rgb;
 #endif
-#ifdef VOLRAY_SHADING
-    if (opacity > 0.0) {
-      chat *= headlight(world_gradient(ray_point(ray, seg_front)), ray.dir_ws);
+#if defined(VOLRAY_SHADING) || defined(VOLRAY_GRADIENT_OPACITY)
+    /* The gradient (6 fetches) only where the segment is visible at all. */
+    if (optical_depth > 0.0) {
+      vec3 gradient = world_gradient(ray_point(ray, seg_front));
+#  ifdef VOLRAY_GRADIENT_OPACITY
+      optical_depth *= gradient_opacity_factor(length(gradient));
+#  endif
+#  ifdef VOLRAY_SHADING
+      chat *= headlight(gradient, ray.dir_ws);
+#  endif
     }
 #endif
+    float opacity = segment_opacity(optical_depth);
     composite_front_to_back(m.acc, chat, opacity);
     m.samples += 1.0;
     if (m.depth < 0.0 && m.acc.a >= params.frame.w) {

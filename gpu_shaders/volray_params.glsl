@@ -14,7 +14,8 @@ struct VolrayParams {
   vec4 lut_map;     /* x: lo, y: 1 / (hi - lo) (width floored on the CPU), z: pre-integration size */
   vec4 march;       /* x: dt (world units), y: jitter on (0/1), z: early termination, w: max steps */
   vec4 frame;       /* x: width, y: height, z: jitter seed, w: depth opacity threshold */
-  vec4 mode_params; /* x: isovalue (data units), y: ambient share of shading, z: zero-gradient floor */
+  vec4 mode_params; /* x: isovalue (data units), y: ambient share of shading, z: zero-gradient floor,
+                     * w: largest gradient magnitude of the gradient-opacity table */
   vec4 macro;       /* xyz: macro-cell size in voxels, w: unused */
   mat4 ndc_to_world; /* inverse(projection * view): only the scene-depth feature uses it */
   vec4 occupied_lo; /* skipping: texture-space bounds of the visible macro cells */

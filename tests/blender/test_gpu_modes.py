@@ -235,3 +235,23 @@ def test_jitter_is_deterministic_and_unbiased(scene):
     hit = fine.color[..., 3] > 0.05
     bias = (a.color - fine.color)[hit].mean()
     assert abs(bias) < 5e-3, bias
+
+
+def test_gradient_opacity_scales_extinction_by_gradient_magnitude(scene):
+    """factor 1 everywhere = no modulation; factor 0 = nothing; a ramp lies in between, per pixel."""
+    from dataclasses import replace
+
+    array, t2w, voxel = scene
+    tf = smooth_tf()
+    view, proj = camera("outside")
+    plain, _ = gpu_render(array, t2w, tf, view, proj)
+    ones, _ = gpu_render(array, t2w, replace(tf, gradient_opacity_points=((0.0, 1.0), (1.0, 1.0))), view, proj,
+                         features=("gradient_opacity",))
+    zeros, _ = gpu_render(array, t2w, replace(tf, gradient_opacity_points=((0.0, 0.0), (1.0, 0.0))), view, proj,
+                          features=("gradient_opacity",))
+    ramp, _ = gpu_render(array, t2w, replace(tf, gradient_opacity_points=((0.0, 0.0), (8.0, 1.0))), view, proj,
+                         features=("gradient_opacity",))
+    np.testing.assert_allclose(ones.color, plain.color, atol=1e-6)
+    assert zeros.color.max() == 0.0
+    a, r = plain.color[..., 3], ramp.color[..., 3]
+    assert np.all(r <= a + 1e-6) and (a - r).max() > 0.05 and r.max() > 0.05

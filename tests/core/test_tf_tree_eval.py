@@ -97,7 +97,7 @@ def test_gradient_opacity_only_when_connected():
     assert tf.needs_gradient and tf.gradient_opacity_points == ((0.0, 0.0), (50.0, 1.0))
     rgb, kappa = tf.classify([60.0, 60.0], gradient_magnitude=[25.0, 100.0])
     plain = tfe.evaluate(standard())
-    expected = tfm.extinction_from_opacity(plain.opacity(plain.windowed(60.0)) * np.array([0.5, 1.0]), 1.0)
+    expected = tfm.extinction_from_opacity(plain.opacity(plain.windowed(60.0)), 1.0) * np.array([0.5, 1.0])
     np.testing.assert_allclose(kappa, expected)
     # Unconnected (node present, no link to the Output) or muted: no gradient, no cost.
     tree = standard(gradient=grad)
