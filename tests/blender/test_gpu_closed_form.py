@@ -179,3 +179,38 @@ def test_scene_depth_ends_rays_at_opaque_geometry(cameras):
     err = np.abs(frame.color - expected).max(axis=-1)
     edge = edge_mask(expected) | edge_mask(unclipped)
     assert err[~edge].max() < 1e-3, err[~edge].max()  # float32 unprojection of the depth buffer
+
+
+def test_two_volumes_composite_front_to_back(cameras):
+    """Two boxes, one partly behind the other on screen: exact 'over' of their closed forms."""
+    from volray.addon import gpu_renderer
+    from volray.addon.gpu_params import MarchSettings
+
+    view, projection = cameras["outside"]
+    near_box = np.diag([0.6, 0.6, 0.6, 1.0])
+    near_box[:3, 3] = (0.5, -0.4, 0.2)
+    far_box = np.diag([0.8, 0.8, 0.8, 1.0])
+    far_box[:3, 3] = (-0.3, 0.9, 0.3)
+    k_near, k_far = 2.5, 1.2
+    a = closed_form_box(view, projection, 40, 32, near_box, k_near)
+    b = closed_form_box(view, projection, 40, 32, far_box, k_far)
+    expected = a + (1.0 - a[..., 3:4]) * b
+
+    def job():
+        volume = gpu_renderer.upload_volume(np.full((4, 4, 4), 1.0, np.float32))
+        items = []
+        for t2w, kappa in ((far_box, k_far), (near_box, k_near)):  # given in the wrong order on purpose
+            lut = gpu_renderer.upload_lut(np.tile([[*CHAT, kappa]], (8, 1)).astype(np.float32), (0.0, 2.0))
+            items.append(gpu_renderer.DrawItem(volume, lut, t2w))
+        return gpu_renderer.render_frame(items, view, projection, 40, 32, MarchSettings(0.02, early_termination=1.0))
+
+    frame = run_on_gpu(job)
+    both = (a[..., 3] > 0.05) & (b[..., 3] > 0.05)
+    assert both.sum() > 10, "the boxes must overlap on screen"
+    edge = edge_mask(a) | edge_mask(b)
+    err = np.abs(frame.color - expected).max(axis=-1)
+    assert err[~edge].max() < 5e-5, err[~edge].max()
+    # Depth pass: where the accumulated opacity first reaches 0.5 (MarchSettings.depth_threshold).
+    opaque = expected[..., 3] > 0.55
+    assert opaque.sum() > 10 and np.all(frame.depth[opaque & ~edge] > 0)
+    assert np.all(frame.depth[expected[..., 3] < 0.45] == -1.0)
