@@ -605,7 +605,7 @@ def format_duration(seconds: float) -> str:
     """
     if seconds < 60:
         return f"{seconds:.2f} s"
-    seconds = int(round(seconds))
+    seconds = round(seconds)
     h, rest = divmod(seconds, 3600)
     m, s = divmod(rest, 60)
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
@@ -760,20 +760,19 @@ class CostSummary:
     def lines(self) -> list[str]:
         d = self.as_dict()
         extra = d["first_frame_extra_seconds"]
+        one_time = "n/a (one frame)" if math.isnan(extra) else format_duration(max(extra, 0.0))
+        per_worker = " per worker" if d["workers"] > 1 else ""
         lines = [
-            f"{d['frames']} frames written, {d['failed']} failed, {d['skipped']} skipped (existing) "
-            f"in {format_duration(d['wall_seconds'])} on {d['workers']} worker(s): "
-            f"{d['frames_per_second']:.2f} frames/s, {format_duration(d['seconds_per_frame_wall'])} per frame (wall)",
-            f"  start-up (Python, bpy, extension, scene, first read): {format_duration(d['startup_seconds'])}"
-            + (" per worker" if d["workers"] > 1 else ""),
-            f"  per frame (median): render {format_duration(d['median_render_seconds'])} "
-            f"(ray casting {format_duration(d['median_raycast_seconds'])}), "
-            f"write {format_duration(d['median_write_seconds'])}",
-            "  one-time upload/compile (first frame minus median): "
-            + ("n/a (one frame)" if math.isnan(extra) else format_duration(max(extra, 0.0)))
-            + f"; data+upload+tables in all frames {format_duration(d['setup_seconds_total'])}, "
-              f"shader compile {format_duration(d['compile_seconds_total'])}",
-            f"  {d['samples'] / 1e6:.1f} M samples: {d['samples_per_second_raycast'] / 1e6:.1f} M samples/s ray "
-            f"casting, {d['samples_per_second_wall'] / 1e6:.1f} M samples/s overall",
+            (f"{d['frames']} frames written, {d['failed']} failed, {d['skipped']} skipped (existing) "
+             f"in {format_duration(d['wall_seconds'])} on {d['workers']} worker(s): "
+             f"{d['frames_per_second']:.2f} frames/s, {format_duration(d['seconds_per_frame_wall'])} per frame (wall)"),
+            f"  start-up (Python, bpy, extension, scene, first read): {format_duration(d['startup_seconds'])}{per_worker}",
+            (f"  per frame (median): render {format_duration(d['median_render_seconds'])} "
+             f"(ray casting {format_duration(d['median_raycast_seconds'])}), "
+             f"write {format_duration(d['median_write_seconds'])}"),
+            (f"  one-time upload/compile (first frame minus median): {one_time}; data+upload+tables in all frames "
+             f"{format_duration(d['setup_seconds_total'])}, shader compile {format_duration(d['compile_seconds_total'])}"),
+            (f"  {d['samples'] / 1e6:.1f} M samples: {d['samples_per_second_raycast'] / 1e6:.1f} M samples/s ray "
+             f"casting, {d['samples_per_second_wall'] / 1e6:.1f} M samples/s overall"),
         ]
         return lines

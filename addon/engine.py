@@ -95,7 +95,8 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         if scene.camera is None:
             self._fail("the scene has no active camera; add one or set Scene > Camera")
             return
-        view, projection = camera_matrices(depsgraph, scene.camera, width, height)
+        # The evaluated camera: the original's matrix is stale during `blender -b -a` (animated cameras).
+        view, projection = camera_matrices(depsgraph, scene.camera.evaluated_get(depsgraph), width, height)
         self.update_progress(0.0)
         if self.test_break():  # Esc, or a cancelled job: nothing is drawn or written
             return
@@ -134,17 +135,19 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         self.add_pass(SAMPLES_PASS, 1, "X")
         result = self.begin_result(0, 0, width, height)
         layer = result.layers[0]
-        layer.passes["Combined"].rect = frame.color.reshape(-1, 4)
+        # foreach_set copies the buffer at once; `rect = array` converts element by element (5 s at 512x512).
+        layer.passes["Combined"].rect.foreach_set(np.ascontiguousarray(frame.color, dtype=np.float32).ravel())
         depth = camera_depth(frame.depth, view, projection)
         depth_pass = layer.passes.find_by_name("Depth", "")
         if depth_pass is not None:
-            depth_pass.rect = depth.reshape(-1, 1)
+            depth_pass.rect.foreach_set(np.ascontiguousarray(depth, dtype=np.float32).ravel())
         samples_pass = layer.passes.find_by_name(SAMPLES_PASS, "")
         if samples_pass is not None:
-            samples_pass.rect = frame.samples.reshape(-1, 1)
-        for name, value in (stamp_fields or {}).items():
-            result.stamp_data_add_field(name, value)  # written to image files when Output > Metadata is on
+            samples_pass.rect.foreach_set(np.ascontiguousarray(frame.samples, dtype=np.float32).ravel())
         self.end_result(result)
+        stamped = self.get_result()  # the frame's whole result: its stamp data goes into Blender's files
+        for name, value in (stamp_fields or {}).items():
+            stamped.stamp_data_add_field(name, value)  # written when Output > Metadata has any field on
         last_render_passes.clear()
         if capture_passes:
             last_render_passes.update(color=frame.color, depth=depth, samples=frame.samples)
