@@ -66,13 +66,13 @@ def draw_scene(depsgraph, view, projection, width, height, viewport: bool) -> gp
 def draw_scene_items(depsgraph, view, projection, width, height, viewport: bool, scene_depth=None):
     """``draw_scene`` with an optional depth texture of opaque geometry that ends the rays."""
     scene = depsgraph.scene
-    items, step_world = scene_volumes.collect_draw_items(depsgraph, scene.volray.step_voxels)
+    items, step_world = scene_volumes.collect_draw_items(depsgraph, scene.volray.step_voxels, view, projection)
     if scene_depth is not None:
         items = gpu_renderer.with_scene_depth(items, scene_depth)
     march = scene_volumes.march_settings(scene, step_world, viewport)
     march = _with_seed_offset(march, scene)
     frame = gpu_renderer.render_frame(items, view, projection, width, height, march)
-    frame.stats.update(step_world=step_world, volumes=len(items))
+    frame.stats.update(step_world=step_world, volumes=len(items), warnings=list(scene_volumes.last_warnings))
     return frame
 
 
@@ -123,6 +123,8 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         if frame.truncated_rays:
             self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays hit the step limit; "
                                      "raise the step or Max Steps")
+        for warning in frame.stats.get("warnings", ()):
+            self.report({"WARNING"}, f"VolRay: {warning}")
 
     def update_render_passes(self, scene=None, renderlayer=None):
         """Declare VolRay's passes so the compositor and multilayer EXR output see them."""

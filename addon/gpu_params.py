@@ -37,6 +37,11 @@ class VolrayParams(ctypes.Structure):
         ("ndc_to_world", Mat4),
         ("occupied_lo", Vec4),
         ("occupied_hi", Vec4),
+        ("volume_size", Vec4),
+        ("brick_scale", Vec4),
+        ("brick_offset", Vec4),
+        ("brick_lo", Vec4),
+        ("brick_hi", Vec4),
     ]
 
 
@@ -66,7 +71,8 @@ def _mat4(matrix: np.ndarray) -> Mat4:
 
 def pack_params(view, projection, width, height, texture_to_world, value_map, lut_domain, lut_size,
                 march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0,
-                occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), gradient_max=1.0) -> VolrayParams:
+                occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), gradient_max=1.0, volume_size=(1, 1, 1),
+                brick_map=((1.0, 1.0, 1.0), (0.0, 0.0, 0.0)), brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))) -> VolrayParams:
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
@@ -92,4 +98,7 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     p.ndc_to_world = _mat4(np.linalg.inv(np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64)))
     p.occupied_lo = _vec4(occupied_bounds[0])
     p.occupied_hi = _vec4(occupied_bounds[1])
+    p.volume_size = _vec4(tuple(float(n) for n in volume_size))
+    p.brick_scale, p.brick_offset = _vec4(brick_map[0]), _vec4(brick_map[1])
+    p.brick_lo, p.brick_hi = _vec4(brick_box[0]), _vec4(brick_box[1])
     return p

@@ -160,6 +160,11 @@ class DrawItem:
     occupied_bounds: tuple = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))  # with skipping: box of visible cells
     gradient_table: object = None  # with gradient_opacity: R32F 1D factors over [0, gradient_max]
     gradient_max: float = 1.0
+    volume_size: tuple = None  # voxels (x, y, z) of the whole volume; default: the texture's
+    brick_map: tuple = ((1.0, 1.0, 1.0), (0.0, 0.0, 0.0))  # bricked: volume tex -> brick tex
+    brick_box: tuple = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))  # bricked: owned cells, volume tex coords
+    sort_key: tuple = None  # front-to-back order; default: distance of the box centre
+    upload: object = None  # bricks over the memory budget: called to upload just before drawing
 
 
 @dataclass
@@ -203,7 +208,9 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
                          (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march,
                          macro_cell=(item.macro_cell,) * 3,
                          preint_size=item.preintegration.size if item.preintegration else 0,
-                         occupied_bounds=item.occupied_bounds, gradient_max=item.gradient_max)
+                         occupied_bounds=item.occupied_bounds, gradient_max=item.gradient_max,
+                         volume_size=item.volume_size or item.volume.shape_zyx[::-1],
+                         brick_map=item.brick_map, brick_box=item.brick_box)
     ubo = gpu.types.GPUUniformBuf(bytes(params))
     color = gpu.types.GPUTexture((width, height), format="RGBA32F")
     aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
@@ -232,7 +239,7 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
     return rgba, aux_px
 
 
-def _camera_distance(item: DrawItem, view) -> float:
+def camera_distance(item: DrawItem, view) -> float:
     centre = np.asarray(item.texture_to_world, dtype=np.float64) @ np.array([0.5, 0.5, 0.5, 1.0])
     return float(-(np.asarray(view, dtype=np.float64) @ centre)[2])
 
@@ -254,8 +261,13 @@ def render_frame(items, view, projection, width: int, height: int, march: MarchS
     depth = np.full((height, width), -1.0, dtype=np.float32)
     samples = np.zeros((height, width), dtype=np.float32)
     truncated = 0
-    for item in sorted(items, key=lambda it: _camera_distance(it, view)):
+    for item in sorted(items, key=lambda it: it.sort_key or (camera_distance(it, view), 0)):
+        lazy = item.volume is None and item.upload is not None
+        if lazy:  # over the GPU memory budget: one brick resident at a time
+            item = replace(item, volume=item.upload())
         rgba, aux = _draw_one(item, view, projection, width, height, march)
+        if lazy:
+            item.volume = None
         color += (1.0 - color[..., 3:4]) * rgba
         hit = (aux[..., 0] >= 0.0) & (depth < 0.0)
         depth[hit] = aux[..., 0][hit]
@@ -282,6 +294,57 @@ def bake_tables(tf, voxel_size: float, step_world: float, features=(), preint_si
         table = build_preintegration_table(small.table[:, :3].astype(np.float64), small.table[:, 3].astype(np.float64),
                                            step_world, lo=small.domain[0], hi=small.domain[1])
     return lut, table
+
+
+def camera_index_position(view, projection, texture_to_world, shape_zyx) -> np.ndarray:
+    """Where rays come from, in the volume's voxel index space (for brick ordering).
+
+    Orthographic rays are parallel: their 'eye' is far behind the camera along its axis.
+    """
+    camera_to_world = np.linalg.inv(np.asarray(view, np.float64))
+    eye = camera_to_world[:3, 3]
+    if abs(np.asarray(projection, np.float64)[3, 3] - 1.0) < 1e-12:  # orthographic
+        eye = eye + camera_to_world[:3, 2] * 1e9
+    world_to_index = _index_to_texture(shape_zyx) @ np.linalg.inv(np.asarray(texture_to_world, np.float64))
+    return (world_to_index @ np.append(eye, 1.0))[:3]
+
+
+def make_bricked_items(array, texture_to_world, tf, view, projection, *, step_world: float, voxel_size: float,
+                       step_voxels: float,
+                       features=(), max_texture_size: int, brick_budget_bytes=None, lazy=False):
+    """Composite-mode draw items for a volume split into bricks (addon/bricking.py), uncached.
+
+    Bricks share one LUT and tables; with ``lazy`` each brick is uploaded just before it is
+    drawn and dropped after, so only one brick is on the GPU at a time.
+    """
+    from .bricking import brick_order_keys, brick_overlap, plan_bricks
+    from .storage import plan_storage
+
+    base = make_draw_item(array[:1, :1, :1], texture_to_world, tf, step_world=step_world, voxel_size=voxel_size,
+                          features=tuple(f for f in features if f != "skipping"))
+    overlap = brick_overlap(step_voxels)
+    bricks = plan_bricks(array.shape, plan_storage(array.dtype).bytes_per_voxel, max_texture_size,
+                         brick_budget_bytes, overlap)
+    keys = brick_order_keys(bricks, camera_index_position(view, projection, texture_to_world, array.shape))
+    items = []
+    for brick, key in zip(bricks, keys):
+        block = array[brick.slices()]
+        item = replace(base, features=tuple(sorted(set(base.features) | {"bricked"})),
+                       volume_size=array.shape[::-1], brick_map=brick.texture_map(array.shape),
+                       brick_box=brick.owned_texture_box(array.shape), sort_key=(0.0, key))
+        if lazy:
+            item.volume, item.upload = None, (lambda b=block: upload_volume(np.ascontiguousarray(b)))
+        else:
+            item.volume = upload_volume(np.ascontiguousarray(block))
+        items.append(item)
+    return items
+
+
+def _index_to_texture(shape_zyx) -> np.ndarray:
+    """4x4 map from texture coordinates to voxel index coordinates (texel centres at i + 0.5)."""
+    from .volume import texture_to_index_matrix
+
+    return texture_to_index_matrix(shape_zyx)
 
 
 def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",

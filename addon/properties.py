@@ -16,6 +16,14 @@ MODE_ITEMS = (
 )
 
 
+FRAME_MODE_ITEMS = (
+    ("extend", "Hold", "Hold the first file before the sequence and the last one after it"),
+    ("repeat", "Repeat", "Loop the sequence"),
+    ("ping_pong", "Ping-Pong", "Play the sequence forwards, then backwards"),
+    ("error", "Error", "Fail the render at a frame that has no file of its own (batch jobs that need every frame)"),
+)
+
+
 def _is_tf_tree(_settings, tree):
     from .tf_nodes import TREE_IDNAME
 
@@ -32,6 +40,7 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
         name="Source",
         description="Volume file the voxels are read from (raw, .nhdr, .mhd or .vdb); not stored in the .blend",
         subtype="FILE_PATH",
+        options={"PATH_SUPPORTS_BLEND_RELATIVE"},  # "//" paths (relative to the .blend) are the point
         default="",
     )
     read_options: StringProperty(
@@ -72,6 +81,24 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
                     "per visible sample; off costs nothing)",
         default=False,
     )
+    # Time series (addon/sequences.py): the source path is one member or a #### pattern of a numbered sequence.
+    use_sequence: BoolProperty(
+        name="Sequence",
+        description="The source is one file of a numbered sequence (smoke_0001.vdb ...); the file drawn follows "
+                    "the scene frame, and only that file is read",
+        default=False,
+    )
+    frame_offset: IntProperty(
+        name="Frame Offset",
+        description="Added to the scene frame to get the file's frame number (file frame = scene frame + offset)",
+        default=0,
+    )
+    frame_mode: EnumProperty(
+        name="Outside the Files",
+        description="Which file is drawn at frames before the first or after the last file",
+        items=FRAME_MODE_ITEMS,
+        default="extend",
+    )
 
 
 class VolRayRenderSettings(bpy.types.PropertyGroup):
@@ -106,6 +133,18 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
         name="Empty-Space Skipping",
         description="Jump over macro cells the transfer function makes fully transparent (changes no pixel)",
         default=True,
+    )
+    max_texture_size: IntProperty(
+        name="Max Texture Size",
+        description="Largest edge of one 3D texture, in voxels (OpenGL 4.5 guarantees 2048); larger volumes are "
+                    "split into bricks (composite) or downsampled with a warning (other modes)",
+        default=2048, min=16, max=16384,
+    )
+    gpu_memory_mb: IntProperty(
+        name="GPU Memory Budget",
+        description="Most GPU memory one volume may hold, in MiB; a larger volume is drawn brick by brick, "
+                    "uploading each in turn (slower, never more than this resident)",
+        default=4096, min=1, subtype="NONE",
     )
     max_steps: IntProperty(
         name="Max Steps",

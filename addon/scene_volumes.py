@@ -7,7 +7,7 @@ model and the GPU cache.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -150,7 +150,53 @@ def object_features(obj_settings, render_settings, tf=None) -> tuple:
     return tuple(features)
 
 
-def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem:
+#: Warnings of the last collect_draw_items (e.g. a downsampled volume); the engine reports them.
+last_warnings: list = []
+
+
+def _place_volume(sv: _SceneVolume, item: DrawItem, render_settings, step_voxels: float, view, projection) -> list:
+    """Put the voxels on the GPU as one texture, as bricks (composite), or downsampled (other modes)."""
+    from . import gpu_renderer
+    from .bricking import brick_order_keys, brick_overlap, downsample_factor, downsample_mean, plan_bricks
+    from .storage import plan_storage
+
+    array = sv.volume.array
+    limit = render_settings.max_texture_size
+    budget = render_settings.gpu_memory_mb * (1 << 20)
+    nbytes = array.size * plan_storage(array.dtype).bytes_per_voxel
+    if max(array.shape) <= limit and nbytes <= budget:
+        item.volume = gpu_cache.gpu_volume(sv.key, array)
+        return [item]
+    if item.mode != "composite":
+        f = downsample_factor(array.shape, plan_storage(np.float32).bytes_per_voxel, limit, budget)
+        last_warnings.append(f"{sv.obj.name}: {array.shape[::-1]} voxels exceed the texture limit ({limit}) or the "
+                             f"GPU budget ({render_settings.gpu_memory_mb} MiB); {item.mode} mode draws it "
+                             f"downsampled by {f} (composite mode draws it at full resolution in bricks)")
+        small = gpu_cache.cached("downsampled", (sv.key, f), lambda: downsample_mean(array, f))
+        item.volume = gpu_cache.gpu_volume((sv.key, "downsampled", f), small)
+        return [item]
+    overlap = brick_overlap(step_voxels)
+    resident = nbytes <= budget
+    bricks = plan_bricks(array.shape, plan_storage(array.dtype).bytes_per_voxel, limit,
+                         None if resident else budget, overlap)
+    keys = brick_order_keys(bricks, gpu_renderer.camera_index_position(view, projection, item.texture_to_world,
+                                                                       array.shape))
+    distance = gpu_renderer.camera_distance(item, view)
+    items = []
+    for n, (brick, key) in enumerate(zip(bricks, keys)):
+        part = replace(item, features=tuple(sorted(set(item.features) | {"bricked"})), volume_size=array.shape[::-1],
+                       brick_map=brick.texture_map(array.shape), brick_box=brick.owned_texture_box(array.shape),
+                       sort_key=(distance, key))
+        block = array[brick.slices()]
+        if resident:
+            part.volume = gpu_cache.gpu_volume((sv.key, "brick", limit, overlap, n), np.ascontiguousarray(block))
+        else:
+            part.volume, part.upload = None, (lambda b=block: gpu_renderer.upload_volume(np.ascontiguousarray(b)))
+        items.append(part)
+    return items
+
+
+def _draw_items(sv: _SceneVolume, render_settings, step_world: float, step_voxels: float, view, projection) -> list:
     from . import gpu_renderer
     from .preintegration import build_preintegration_table
     from .skipping import build_macro_grid, occupancy, occupied_bounds
@@ -160,9 +206,10 @@ def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem
     tf_key = (tf.content_hash(), sv.world_voxel)
     lut = gpu_cache.cached("lut", tf_key, lambda: tf.bake(voxel_size=sv.world_voxel))
     features = object_features(settings, render_settings, tf)
-    item = DrawItem(gpu_cache.gpu_volume(sv.key, sv.volume.array), gpu_cache.gpu_lut(tf_key, lambda: lut),
+    item = DrawItem(None, gpu_cache.gpu_lut(tf_key, lambda: lut),
                     sv.matrix_world @ sv.volume.texture_to_object, settings.mode, features,
-                    isovalue=settings.isovalue, macro_cell=gpu_renderer.MACRO_CELL)
+                    isovalue=settings.isovalue, macro_cell=gpu_renderer.MACRO_CELL,
+                    volume_size=sv.volume.array.shape[::-1])
     if "preintegrated" in features:
         size = gpu_renderer.PREINTEGRATION_SIZE
 
@@ -175,8 +222,10 @@ def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem
 
         item.preintegration = gpu_cache.cached("preintegration", (tf_key, step_world, size), preint)
     if "gradient_opacity" in features:
-        factors, item.gradient_max = gpu_cache.cached("gradient_table", tf_key, lambda: gpu_renderer.bake_gradient_table(tf))
-        item.gradient_table = gpu_cache.cached("gradient_gpu", tf_key, lambda: gpu_renderer.upload_gradient_table(factors))
+        factors, item.gradient_max = gpu_cache.cached("gradient_table", tf_key,
+                                                      lambda: gpu_renderer.bake_gradient_table(tf))
+        item.gradient_table = gpu_cache.cached("gradient_gpu", tf_key,
+                                               lambda: gpu_renderer.upload_gradient_table(factors))
     if "skipping" in features:
         cell = gpu_renderer.MACRO_CELL
         grid = gpu_cache.cached("macro_grid", (sv.key, cell), lambda: build_macro_grid(sv.volume.array, cell))
@@ -184,19 +233,26 @@ def _draw_item(sv: _SceneVolume, render_settings, step_world: float) -> DrawItem
         item.occupancy = gpu_cache.cached("occupancy_gpu", (sv.key, tf_key, cell),
                                           lambda: gpu_renderer.upload_occupancy(occ))
         item.occupied_bounds = occupied_bounds(occ, cell, sv.volume.array.shape)
-    return item
+    return _place_volume(sv, item, render_settings, step_voxels, view, projection)
 
 
-def collect_draw_items(depsgraph, step_voxels: float):
+def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None):
     """Draw items for every visible VolRay object plus the world step for the scene.
 
     The step is ``step_voxels`` times the smallest world voxel length over the volumes, so
-    every volume is sampled at least that finely.
+    every volume is sampled at least that finely. ``view`` and ``projection`` order the bricks
+    of volumes too large for one texture.
     """
+    last_warnings.clear()
     volumes = [_load(obj, matrix_world) for obj, matrix_world in volray_objects(depsgraph)]
     step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
     render_settings = depsgraph.scene.volray
-    return [_draw_item(sv, render_settings, step_world) for sv in volumes], step_world
+    view = np.eye(4) if view is None else view
+    projection = np.eye(4) if projection is None else projection
+    items = []
+    for sv in volumes:
+        items += _draw_items(sv, render_settings, step_world, step_world / sv.world_voxel, view, projection)
+    return items, step_world
 
 
 def march_settings(scene, step_world: float, viewport: bool) -> MarchSettings:

@@ -28,7 +28,7 @@ MODES = {
 #: Optional features per mode.
 _ALL_MODES = frozenset({"scene_depth"})  # rays end at opaque geometry (viewport overlay)
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
-MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading", "gradient_opacity"}
+MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading", "gradient_opacity", "bricked"}
 _FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl",
                  "scene_depth": "scene_depth_lib.glsl", "gradient_opacity": "gradient_opacity_lib.glsl"}
 

@@ -36,8 +36,12 @@ vec4 fetch_lut(float coord)
 }
 #endif
 
+/* p_tx is in the whole volume's texture space; a brick's texture covers part of it. */
 float sample_volume(vec3 p_tx)
 {
+#ifdef VOLRAY_BRICKED
+  p_tx = p_tx * params.brick_scale.xyz + params.brick_offset.xyz;
+#endif
   /* Unorm formats return [0, 1], mapped back to data units exactly. */
   return fetch_volume(p_tx) * params.value_map.x + params.value_map.y;
 }

@@ -14,6 +14,25 @@ March march(Ray ray, vec2 span, float jitter)
 #endif
   int iterations = 0;
   float t_end = span.y;
+#ifdef VOLRAY_BRICKED
+  /* This brick integrates exactly the segments whose front lies in the cells it owns, on the
+   * whole volume's segment grid; neighbours compute the same shared-face t bit for bit, so
+   * every segment is integrated once. Segment backs may reach into the next brick's cells
+   * (loaded as overlap). */
+  vec2 owned = ray_aabb(ray, params.brick_lo.xyz, params.brick_hi.xyz);
+  if (!(owned.x < owned.y)) {
+    return m;
+  }
+  t_end = min(span.y, owned.y);
+  if (owned.x > span.x) {
+    int k_first = first_boundary_at_or_after(owned.x, span.x, dt, jitter);
+    seg_front = span.x + (float(k_first) + jitter) * dt;
+    k = k_first + 1;
+  }
+#  ifdef VOLRAY_PREINTEGRATED
+  value_front = sample_volume(ray_point(ray, seg_front));
+#  endif
+#endif
 #ifdef VOLRAY_SKIPPING
   float occupied_until = -1.0; /* the current occupied macro cell ends here */
   /* Outside the bounds of the visible cells every segment is empty: start at the last boundary
@@ -22,7 +41,7 @@ March march(Ray ray, vec2 span, float jitter)
   if (!(visible.x < visible.y)) {
     return m;
   }
-  t_end = min(span.y, visible.y);
+  t_end = min(t_end, visible.y);
   int k_visible = boundary_before(visible.x, span.x, dt, jitter);
   if (k_visible >= k) {
     k = k_visible + 1;

@@ -4,7 +4,7 @@
  * object transform: the texture-space gradient is mapped by the inverse transpose). */
 vec3 world_gradient(vec3 p_tx)
 {
-  vec3 h = 1.0 / vec3(textureSize(volume_tx, 0));
+  vec3 h = 1.0 / params.volume_size.xyz; /* one voxel of the whole volume (bricks included) */
   vec3 g_tx = vec3(sample_volume(p_tx + vec3(h.x, 0.0, 0.0)) - sample_volume(p_tx - vec3(h.x, 0.0, 0.0)),
                    sample_volume(p_tx + vec3(0.0, h.y, 0.0)) - sample_volume(p_tx - vec3(0.0, h.y, 0.0)),
                    sample_volume(p_tx + vec3(0.0, 0.0, h.z)) - sample_volume(p_tx - vec3(0.0, 0.0, h.z))) /

@@ -6,7 +6,7 @@
  * way, so an occupied cell is looked up once, not at every sample inside it. */
 bool macro_cell_empty(Ray ray, float t, out float cell_exit)
 {
-  vec3 n = vec3(textureSize(volume_tx, 0));
+  vec3 n = params.volume_size.xyz;
   vec3 cell_tx = params.macro.xyz / n; /* size of a macro cell in texture units */
   vec3 p = ray_point(ray, t);
   ivec3 cell = clamp(ivec3(floor(p / cell_tx)), ivec3(0), textureSize(occupancy_tx, 0) - 1);

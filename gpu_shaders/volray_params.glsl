@@ -20,4 +20,9 @@ struct VolrayParams {
   mat4 ndc_to_world; /* inverse(projection * view): only the scene-depth feature uses it */
   vec4 occupied_lo; /* skipping: texture-space bounds of the visible macro cells */
   vec4 occupied_hi;
+  vec4 volume_size; /* xyz: voxels of the whole volume (not of a brick) */
+  vec4 brick_scale; /* bricked: brick texture coordinate = volume coordinate * scale + offset */
+  vec4 brick_offset;
+  vec4 brick_lo;    /* bricked: the cells this brick owns, in volume texture coordinates */
+  vec4 brick_hi;
 };

@@ -35,9 +35,11 @@ REPEATS = 3
 
 # case -> (file name, methods)
 CASES = {
-    "raw u8 256^3": ("u8_256.raw", ["np.fromfile", "read_raw mmap", "read_raw mmap + touch", "read_raw copy"]),
+    "raw u8 256^3": ("u8_256.raw", ["np.fromfile", "read_raw mmap", "read_raw mmap + touch", "read_raw copy",
+                                    "import_raw operator", "import_raw operator + touch"]),
     "raw.gz u8 256^3": ("u8_256.raw.gz", ["gzip.decompress + frombuffer", "read_raw gzip"]),
-    "raw u16 512^3": ("u16_512.raw", ["np.fromfile", "read_raw mmap", "read_raw mmap + touch", "read_raw copy"]),
+    "raw u16 512^3": ("u16_512.raw", ["np.fromfile", "read_raw mmap", "read_raw mmap + touch", "read_raw copy",
+                                      "import_raw operator", "import_raw operator + touch"]),
     "raw u16 512^3 BE": ("u16_512_be.raw", ["np.fromfile + astype native", "read_raw (swap in place)"]),
     "vdb f32 256^3": ("f32_256.vdb", ["copyToArray [i,j,k]", "copyToArray + transpose", "read_vdb"]),
 }
@@ -96,6 +98,8 @@ def _method(name: str, path: Path):
         return lambda: raw.read_raw(path, options).array.max()
     if name == "read_raw copy":
         return lambda: raw.read_raw(path, options, mmap=False).array
+    if name.startswith("import_raw operator"):
+        return _operator_method(path, (nx, ny, nz), dtype, touch=name.endswith("touch"))
     if name == "gzip.decompress + frombuffer":
         return lambda: np.frombuffer(gzip.decompress(path.read_bytes()), dtype=dtype).reshape(nz, ny, nx)
     if name == "read_raw gzip":
@@ -117,6 +121,33 @@ def _method(name: str, path: Path):
     if name == "read_vdb":
         return lambda: vdb.read_vdb(path).array
     raise ValueError(f"unknown method {name!r}")
+
+
+def _operator_method(path: Path, shape_xyz, dtype, touch: bool):
+    """The whole File > Import path: bpy.ops.volray.import_raw (read, NaN check, box object), cache emptied first."""
+    import bpy
+    import numpy as np
+
+    from tools.volray_dev import registered_extension
+
+    registered_extension()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    from volray.addon import gpu_cache, scene_volumes
+
+    def run():
+        for obj in list(bpy.data.objects):  # the previous repetition's object and mesh
+            mesh = obj.data
+            bpy.data.objects.remove(obj)
+            bpy.data.meshes.remove(mesh)
+        gpu_cache.free_all()  # a cold data cache: the file is read again
+        result = bpy.ops.volray.import_raw(filepath=str(path), shape=shape_xyz, dtype={"uint8": "u8"}.get(dtype, "u16"))
+        assert result == {"FINISHED"}, result
+        if touch:  # what the first draw does with the memory map: every page resident
+            obj = bpy.context.active_object
+            return scene_volumes._load(obj, np.eye(4)).volume.array.max()
+        return result
+
+    return run
 
 
 def worker(name: str, path: Path) -> dict:
@@ -172,6 +203,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worker", nargs=2, metavar=("METHOD", "PATH"), help=argparse.SUPPRESS)
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "bench" / "import.json")
+    parser.add_argument("--cases", default="", help="run only the cases whose name contains this text")
     args = parser.parse_args()
     if args.worker:
         print(json.dumps(worker(args.worker[0], Path(args.worker[1]))))
@@ -182,6 +214,8 @@ def main() -> None:
         folder = Path(tmp)
         make_data(folder)
         for case, (filename, methods) in CASES.items():
+            if args.cases not in case:
+                continue
             path = folder / filename
             for method in methods:
                 done = subprocess.run(

@@ -120,6 +120,7 @@ def read_volume(
     downsample: bool = False,
     nonfinite: str = "zero",
     mmap: bool = True,
+    negate: bool = False,
 ) -> LoadedVolume:
     """Read any supported volume file.
 
@@ -135,11 +136,15 @@ def read_volume(
         What replaces NaN/Inf voxels (see :func:`sanitize`).
     mmap : bool
         Memory-map uncompressed native-endian data (raw, NRRD, MetaImage).
+    negate : bool
+        Flip the sign of every value (``metadata['negated']``). VolRay's isosurface mode draws the first point
+        whose value reaches the isovalue, so a level set (negative inside) is read negated to draw its zero
+        crossing from outside. Refused for unsigned voxel types.
 
     Returns
     -------
     LoadedVolume
-        With ``metadata['nonfinite_count']`` and ``metadata['nonfinite_fill']``.
+        With ``metadata['nonfinite_count']``, ``metadata['nonfinite_fill']`` and ``metadata['negated']``.
 
     >>> import tempfile, pathlib
     >>> folder = pathlib.Path(tempfile.mkdtemp())
@@ -167,6 +172,16 @@ def read_volume(
     volume.array, count = sanitize(volume.array, nonfinite)
     volume.metadata["nonfinite_count"] = count
     volume.metadata["nonfinite_fill"] = str(nonfinite).lower()
+    if negate:
+        if volume.array.dtype.kind == "u":
+            raise VolumeReadError(
+                f"{path.name}: cannot negate unsigned {volume.array.dtype.name} voxels; turn 'negate' off"
+            )
+        if volume.array.flags.writeable:
+            np.negative(volume.array, out=volume.array)
+        else:
+            volume.array = np.negative(volume.array)  # a read-only memory map: one copy, asked for
+    volume.metadata["negated"] = bool(negate)
     return volume
 
 

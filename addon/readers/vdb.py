@@ -35,7 +35,15 @@ from ._binary import open_for_reading
 from .errors import VolumeReadError
 from .loaded import LoadedVolume
 
-__all__ = ["DEFAULT_MEMORY_BUDGET", "GridInfo", "check_vdb_structure", "import_openvdb", "list_grids", "read_vdb"]
+__all__ = [
+    "DEFAULT_MEMORY_BUDGET",
+    "GridInfo",
+    "check_vdb_structure",
+    "choose_grid",
+    "import_openvdb",
+    "list_grids",
+    "read_vdb",
+]
 
 DEFAULT_MEMORY_BUDGET = 2 * 1024**3
 
@@ -314,6 +322,17 @@ def list_grids(path) -> list[GridInfo]:
             )
         )
     return infos
+
+
+def choose_grid(path, infos: list[GridInfo], name: str | None = None) -> GridInfo:
+    """The grid :func:`read_vdb` reads for ``name`` (``None``: ``density``, else the first float grid).
+
+    Raises
+    ------
+    VolumeReadError
+        No grids, no grid of that name (the message lists them), or an unsupported value type.
+    """
+    return _choose(Path(path), infos, name)
 
 
 def _choose(path: Path, infos: list[GridInfo], name: str | None) -> GridInfo:

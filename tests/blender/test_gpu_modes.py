@@ -255,3 +255,49 @@ def test_gradient_opacity_scales_extinction_by_gradient_magnitude(scene):
     assert zeros.color.max() == 0.0
     a, r = plain.color[..., 3], ramp.color[..., 3]
     assert np.all(r <= a + 1e-6) and (a - r).max() > 0.05 and r.max() > 0.05
+
+
+def bricked_render(array, t2w, tf, view, proj, *, limit, step_voxels=0.5, features=(), lazy=False, **march):
+    from volray.addon import gpu_renderer
+    from volray.addon.gpu_params import MarchSettings
+
+    voxel = world_voxel(t2w, array.shape)
+    step = step_voxels * voxel
+
+    def job():
+        items = gpu_renderer.make_bricked_items(array, t2w, tf, view, proj, step_world=step, voxel_size=voxel,
+                                                step_voxels=step_voxels, features=features, max_texture_size=limit,
+                                                lazy=lazy)
+        frame = gpu_renderer.render_frame(items, view, proj, W, H, MarchSettings(step, early_termination=1.0, **march))
+        return frame, len(items)
+
+    return run_on_gpu(job)
+
+
+@pytest.mark.parametrize("cam", ["outside", "inside", "ortho"])
+@pytest.mark.parametrize("features", [(), ("preintegrated", "shading")])
+def test_bricked_volume_equals_single_texture(scene, cam, features):
+    """A texture limit below the volume's size (lowered on purpose) splits it into bricks; the
+    image equals the one-texture image up to float rounding and matches the float64 replay."""
+    array, t2w, voxel = scene
+    tf = smooth_tf()
+    view, proj = camera(cam)
+    whole, _ = gpu_render(array, t2w, tf, view, proj, features=features)
+    (bricked, count) = bricked_render(array, t2w, tf, view, proj, limit=14, features=features)
+    assert count >= 8
+    assert np.abs(bricked.color - whole.color).max() < 2e-5
+    np.testing.assert_array_equal(bricked.samples, whole.samples)  # every segment integrated exactly once
+
+
+def test_bricks_over_budget_are_drawn_one_at_a_time(scene):
+    from volray.addon.reference import render_stepped
+
+    array, t2w, voxel = scene
+    tf = smooth_tf()
+    view, proj = camera("outside")
+    (frame, count) = bricked_render(array, t2w, tf, view, proj, limit=12, lazy=True, jitter=True, jitter_seed=3)
+    assert count >= 8
+    whole, step = gpu_render(array, t2w, tf, view, proj, jitter=True, jitter_seed=3)
+    assert np.abs(frame.color - whole.color).max() < 2e-5
+    ref, _ = render_stepped(array, t2w, lut_classify(tf, voxel), view, proj, W, H, dt=step)
+    assert np.abs(frame.color - ref).max() < 0.05  # jittered vs unjittered float64: same integral, other grid

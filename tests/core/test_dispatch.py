@@ -114,3 +114,18 @@ def test_sanitize_edge_cases():
     assert count == 1 and fixed[299, 199, 99] == -5
     with pytest.raises(ValueError, match="unknown fill"):
         sanitize(clean, "mean")
+
+
+def test_negate_flips_signed_values_and_refuses_unsigned(tmp_path):
+    import numpy as np
+
+    from addon.readers.dispatch import read_volume
+    from addon.readers.errors import VolumeReadError
+
+    values = np.array([-1.5, 0.0, 2.0, 3.0], dtype=np.float32)
+    (tmp_path / "ls_4x1x1_float32.raw").write_bytes(values.tobytes())
+    vol = read_volume(tmp_path / "ls_4x1x1_float32.raw", negate=True)  # a read-only memory map: one copy
+    assert vol.array.ravel().tolist() == [1.5, 0.0, -2.0, -3.0] and vol.metadata["negated"] is True
+    (tmp_path / "u_4x1x1_uint8.raw").write_bytes(bytes([1, 2, 3, 4]))
+    with pytest.raises(VolumeReadError, match="cannot negate unsigned uint8"):
+        read_volume(tmp_path / "u_4x1x1_uint8.raw", negate=True)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 GLUE = {"properties", "engine", "gpu_cache", "panels", "viewport", "objects", "scene_volumes", "node_tree",
-        "tf_nodes", "ui", "histogram_image", "tf_ops", "tf_panel"}
+        "tf_nodes", "ui", "histogram_image", "tf_ops", "tf_panel", "import_volume"}
 
 
 def pure_modules():
