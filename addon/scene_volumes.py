@@ -244,7 +244,8 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
     of volumes too large for one texture.
     """
     last_warnings.clear()
-    volumes = [_load(obj, matrix_world) for obj, matrix_world in volray_objects(depsgraph)]
+    frame = depsgraph.scene.frame_current  # the evaluated scene's frame, also in batch and farm renders
+    volumes = [_load(obj, matrix_world, frame) for obj, matrix_world in volray_objects(depsgraph)]
     step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
     render_settings = depsgraph.scene.volray
     view = np.eye(4) if view is None else view
