@@ -39,7 +39,8 @@ def cli(*args, timeout=120, check=None):
 
 
 def exr_files(folder):
-    return sorted(p.name for p in Path(folder).glob("*.exr"))
+    """Frames with their final names (pathlib's glob also matches hidden temporaries, which are not frames)."""
+    return sorted(p.name for p in Path(folder).glob("*.exr") if not p.name.startswith("."))
 
 
 def hidden_files(folder):
