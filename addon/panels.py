@@ -3,6 +3,33 @@
 import bpy
 
 
+def draw_render_settings(layout, settings):
+    """Scene-wide quality and limits (Properties > Render and the 3D view's sidebar)."""
+    layout.prop(settings, "step_voxels")
+    layout.prop(settings, "early_termination")
+    layout.prop(settings, "preintegrated")
+    layout.prop(settings, "skipping")
+    layout.prop(settings, "jitter")
+    layout.prop(settings, "jitter_viewport")
+    layout.prop(settings, "max_steps")
+    layout.prop(settings, "max_texture_size")
+    layout.prop(settings, "gpu_memory_mb")
+
+
+def draw_object_settings(layout, settings):
+    """One volume's source, mode and time-series settings."""
+    layout.prop(settings, "source_path")
+    layout.prop(settings, "mode")
+    if settings.mode == "iso":
+        layout.prop(settings, "isovalue")
+    if settings.mode == "composite":
+        layout.prop(settings, "shading")
+    layout.prop(settings, "use_sequence")
+    if settings.use_sequence:
+        layout.prop(settings, "frame_offset")
+        layout.prop(settings, "frame_mode")
+
+
 class VOLRAY_PT_render(bpy.types.Panel):
     bl_label = "VolRay"
     bl_space_type = "PROPERTIES"
@@ -15,14 +42,8 @@ class VOLRAY_PT_render(bpy.types.Panel):
         return context.engine in cls.COMPAT_ENGINES
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        settings = context.scene.volray
-        layout.prop(settings, "step_voxels")
-        layout.prop(settings, "early_termination")
-        layout.prop(settings, "jitter")
-        layout.prop(settings, "jitter_viewport")
-        layout.prop(settings, "max_steps")
+        self.layout.use_property_split = True
+        draw_render_settings(self.layout, context.scene.volray)
 
 
 class VOLRAY_PT_object(bpy.types.Panel):
@@ -36,11 +57,8 @@ class VOLRAY_PT_object(bpy.types.Panel):
         return context.object is not None and context.object.volray.is_volume
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        settings = context.object.volray
-        layout.prop(settings, "source_path")
-        layout.prop(settings, "mode")
+        self.layout.use_property_split = True
+        draw_object_settings(self.layout, context.object.volray)
 
 
 _CLASSES = (VOLRAY_PT_render, VOLRAY_PT_object)

@@ -109,15 +109,12 @@ def draw_histogram(layout, obj, tf, tree):
 
 
 def draw_render_panel(layout, context):
-    rs = context.scene.volray
+    from .panels import draw_object_settings, draw_render_settings
+
     layout.use_property_split = True
     if context.object is not None and context.object.volray.is_volume:
-        layout.prop(context.object.volray, "mode")
-    layout.prop(rs, "step_voxels")
-    layout.prop(rs, "early_termination")
-    layout.prop(rs, "jitter_viewport")
-    layout.prop(rs, "jitter")
-    layout.prop(rs, "max_steps")
+        draw_object_settings(layout, context.object.volray)
+    draw_render_settings(layout, context.scene.volray)
 
 
 class VOLRAY_PT_view3d_tf(bpy.types.Panel):

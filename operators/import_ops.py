@@ -33,12 +33,7 @@ _BYTE_ORDER_ITEMS = (
     ("little", "Little Endian", "Least significant byte first (x86, ARM; most files)"),
     ("big", "Big Endian", "Most significant byte first (old workstations, some scanners)"),
 )
-_FRAME_MODE_ITEMS = (
-    ("extend", "Hold", "Hold the first file before the sequence and the last one after it"),
-    ("repeat", "Repeat", "Loop the sequence"),
-    ("ping_pong", "Ping-Pong", "Play the sequence forwards, then backwards"),
-    ("error", "Error", "Fail the render at a frame that has no file of its own"),
-)
+from ..addon.properties import FRAME_MODE_ITEMS as _FRAME_MODE_ITEMS  # noqa: E402 (one list for both)
 _HEADER_SUFFIXES = (".nhdr", ".nrrd", ".mhd", ".mha")
 
 
