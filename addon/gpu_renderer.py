@@ -165,6 +165,7 @@ class DrawItem:
     brick_box: tuple = ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))  # bricked: owned cells, volume tex coords
     sort_key: tuple = None  # front-to-back order; default: distance of the box centre
     upload: object = None  # bricks over the memory budget: called to upload just before drawing
+    proxy_triangles: np.ndarray = None  # with proxy_start: faces around visible cells, texture coords
 
 
 @dataclass
@@ -212,6 +213,7 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
                          volume_size=item.volume_size or item.volume.shape_zyx[::-1],
                          brick_map=item.brick_map, brick_box=item.brick_box)
     ubo = gpu.types.GPUUniformBuf(bytes(params))
+    proxy = _proxy_pass(item, view, projection, width, height) if "proxy_start" in item.features else None
     color = gpu.types.GPUTexture((width, height), format="RGBA32F")
     aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
     framebuffer = gpu.types.GPUFrameBuffer(color_slots=(color, aux))
@@ -233,10 +235,51 @@ def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSetti
             shader.uniform_sampler("scene_depth_tx", item.scene_depth)
         if "gradient_opacity" in item.features:
             shader.uniform_sampler("gradient_tx", item.gradient_table)
+        if proxy is not None:
+            shader.uniform_sampler("proxy_tx", proxy)
         batch.draw(shader)
         rgba = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT"), (height, width, 4))
         aux_px = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 1, "FLOAT"), (height, width, 4))
     return rgba, aux_px
+
+
+def _proxy_pass(item: DrawItem, view, projection, width: int, height: int):
+    """Rasterise the front faces around the visible cells: per pixel, the nearest one's world position."""
+    import gpu
+    from gpu_extras.batch import batch_for_shader
+
+    from ..gpu_shaders import get_proxy_shader
+
+    hit = gpu.types.GPUTexture((width, height), format="RGBA32F")
+    depth = gpu.types.GPUTexture((width, height), format="DEPTH_COMPONENT32F")
+    framebuffer = gpu.types.GPUFrameBuffer(color_slots=(hit,), depth_slot=depth)
+    triangles = np.asarray(item.proxy_triangles, dtype=np.float64).reshape(-1, 3)
+    with framebuffer.bind():
+        framebuffer.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
+        if len(triangles):
+            t2w = np.asarray(item.texture_to_world, dtype=np.float64)
+            world = (triangles @ t2w[:3, :3].T + t2w[:3, 3]).astype(np.float32)
+            # Mirroring transforms flip the winding; cull the faces that point away from the camera.
+            front = "BACK" if np.linalg.det(t2w[:3, :3]) > 0 else "FRONT"
+            shader = get_proxy_shader()
+            batch = batch_for_shader(shader, "TRIS", {"pos": world.tolist()})
+            gpu.state.viewport_set(0, 0, width, height)
+            gpu.state.depth_test_set("LESS")
+            gpu.state.depth_mask_set(True)
+            gpu.state.face_culling_set(front)
+            shader.bind()
+            shader.uniform_float("view_projection", _gpu_matrix(np.asarray(projection) @ np.asarray(view)))
+            batch.draw(shader)
+            gpu.state.face_culling_set("NONE")
+            gpu.state.depth_test_set("NONE")
+            gpu.state.depth_mask_set(False)
+    return hit
+
+
+def _gpu_matrix(m: np.ndarray):
+    from mathutils import Matrix
+
+    return Matrix(np.asarray(m, dtype=np.float64).tolist())
 
 
 def camera_distance(item: DrawItem, view) -> float:
@@ -350,7 +393,7 @@ def _index_to_texture(shape_zyx) -> np.ndarray:
 def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
                    features=(), isovalue=0.0, macro_cell=MACRO_CELL):
     """Upload everything one volume needs for a variant (uncached; scene drawing caches each part)."""
-    from .skipping import build_macro_grid, occupancy, occupied_bounds
+    from .skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
 
     lut, table = bake_tables(tf, voxel_size, step_world, features)
     item = DrawItem(upload_volume(array), upload_lut(lut.table, lut.domain), np.asarray(texture_to_world, np.float64),
@@ -365,4 +408,6 @@ def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size
         occ = occupancy(grid, lut.table[:, 3], lut.domain)
         item.occupancy = upload_occupancy(occ)
         item.occupied_bounds = occupied_bounds(occ, macro_cell, array.shape)
+        if "proxy_start" in features:
+            item.proxy_triangles = proxy_faces(occ, macro_cell, array.shape)
     return item

@@ -9,6 +9,8 @@ def draw_render_settings(layout, settings):
     layout.prop(settings, "early_termination")
     layout.prop(settings, "preintegrated")
     layout.prop(settings, "skipping")
+    if settings.skipping:
+        layout.prop(settings, "proxy_start")
     layout.prop(settings, "jitter")
     layout.prop(settings, "jitter_viewport")
     layout.prop(settings, "max_steps")

@@ -134,6 +134,13 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
         description="Jump over macro cells the transfer function makes fully transparent (changes no pixel)",
         default=True,
     )
+    proxy_start: BoolProperty(
+        name="Proxy Geometry Start",
+        description="With skipping, rasterise the faces around visible macro cells to start each ray at its first "
+                    "visible cell (object-order skipping; changes no pixel; measured slower than the shader's own "
+                    "jumps on the CPU renderer, so off by default)",
+        default=False,
+    )
     max_texture_size: IntProperty(
         name="Max Texture Size",
         description="Largest edge of one 3D texture, in voxels (OpenGL 4.5 guarantees 2048); larger volumes are "

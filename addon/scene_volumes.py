@@ -145,6 +145,8 @@ def object_features(obj_settings, render_settings, tf=None) -> tuple:
         features.append("preintegrated")
     if render_settings.skipping:
         features.append("skipping")
+        if render_settings.proxy_start:
+            features.append("proxy_start")
     if obj_settings.shading:
         features.append("shading")
     return tuple(features)
@@ -199,7 +201,7 @@ def _place_volume(sv: _SceneVolume, item: DrawItem, render_settings, step_voxels
 def _draw_items(sv: _SceneVolume, render_settings, step_world: float, step_voxels: float, view, projection) -> list:
     from . import gpu_renderer
     from .preintegration import build_preintegration_table
-    from .skipping import build_macro_grid, occupancy, occupied_bounds
+    from .skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
 
     settings = sv.obj.volray
     tf = object_tf(sv.obj, sv.volume, sv.key)
@@ -233,6 +235,9 @@ def _draw_items(sv: _SceneVolume, render_settings, step_world: float, step_voxel
         item.occupancy = gpu_cache.cached("occupancy_gpu", (sv.key, tf_key, cell),
                                           lambda: gpu_renderer.upload_occupancy(occ))
         item.occupied_bounds = occupied_bounds(occ, cell, sv.volume.array.shape)
+        if "proxy_start" in features:
+            item.proxy_triangles = gpu_cache.cached("proxy_faces", (sv.key, tf_key, cell),
+                                                    lambda: proxy_faces(occ, cell, sv.volume.array.shape))
     return _place_volume(sv, item, render_settings, step_voxels, view, projection)
 
 

@@ -131,3 +131,54 @@ def occupied_bounds(occupancy_grid: np.ndarray, cell: int, shape_zyx) -> tuple:
     lo = np.array([x.min(), y.min(), z.min()]) * cell / n
     hi = np.minimum((np.array([x.max(), y.max(), z.max()]) + 1) * cell, n) / n
     return tuple(lo.tolist()), tuple(hi.tolist())
+
+
+def proxy_faces(occupancy_grid: np.ndarray, cell: int, shape_zyx) -> np.ndarray:
+    """Triangles (texture coordinates, ``(T, 3, 3)`` float32) of the faces between visible macro
+    cells and empty cells or the outside, each wound so its normal points out of the visible
+    region: rasterising the front faces gives every ray its first visible cell (object-order
+    empty-space skipping).
+
+    >>> occ = np.zeros((1, 1, 2), np.uint8); occ[0, 0, 0] = 1
+    >>> proxy_faces(occ, 4, (4, 4, 8)).shape   # one cube: 6 faces, 12 triangles
+    (12, 3, 3)
+    """
+    occ = np.asarray(occupancy_grid, dtype=bool)
+    nz, ny, nx = shape_zyx
+    n = np.array([nx, ny, nz], dtype=np.float64)
+    cz, cy, cx = occ.shape
+    edges = [np.minimum(np.arange(c + 1) * cell, size) / size for c, size in zip((cx, cy, cz), n)]
+    padded = np.pad(occ, 1)
+    quads = []
+    for axis in range(3):  # axis in xyz; the array is zyx
+        arr_axis = 2 - axis
+        for side in (-1, 1):
+            neighbour = np.roll(padded, -side, axis=arr_axis)[1:-1, 1:-1, 1:-1]
+            kz, ky, kx = np.nonzero(occ & ~neighbour)
+            if kx.size == 0:
+                continue
+            idx = np.stack([kx, ky, kz], axis=1)
+            quads.append(_face_quads(idx, axis, side, edges))
+    if not quads:
+        return np.zeros((0, 3, 3), np.float32)
+    q = np.concatenate(quads)  # (F, 4, 3), counter-clockwise seen from outside
+    return np.concatenate([q[:, [0, 1, 2]], q[:, [0, 2, 3]]]).astype(np.float32)
+
+
+def _face_quads(idx: np.ndarray, axis: int, side: int, edges) -> np.ndarray:
+    """Quads of the ``side`` face along ``axis`` of cells ``idx`` (x, y, z), outward-facing CCW."""
+    u, v = [a for a in range(3) if a != axis]
+    plane = edges[axis][idx[:, axis] + (1 if side > 0 else 0)]
+    u0, u1 = edges[u][idx[:, u]], edges[u][idx[:, u] + 1]
+    v0, v1 = edges[v][idx[:, v]], edges[v][idx[:, v] + 1]
+    corners = [(u0, v0), (u1, v0), (u1, v1), (u0, v1)]
+    # (u, v, axis) is right-handed for axis x (y, z) and z (x, y); for y, (x, z) is left-handed.
+    right_handed = axis != 1
+    if (side > 0) != right_handed:
+        corners = corners[::-1]
+    quad = np.zeros((len(idx), 4, 3))
+    for k, (cu, cv) in enumerate(corners):
+        quad[:, k, axis] = plane
+        quad[:, k, u] = cu
+        quad[:, k, v] = cv
+    return quad

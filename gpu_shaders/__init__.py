@@ -28,9 +28,11 @@ MODES = {
 #: Optional features per mode.
 _ALL_MODES = frozenset({"scene_depth"})  # rays end at opaque geometry (viewport overlay)
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
-MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading", "gradient_opacity", "bricked"}
+MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading", "gradient_opacity", "bricked",
+                                          "proxy_start"}
 _FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl",
-                 "scene_depth": "scene_depth_lib.glsl", "gradient_opacity": "gradient_opacity_lib.glsl"}
+                 "scene_depth": "scene_depth_lib.glsl", "gradient_opacity": "gradient_opacity_lib.glsl",
+                 "proxy_start": "proxy_lib.glsl"}
 
 _cache: dict = {}
 
@@ -49,6 +51,8 @@ def shader_key(mode: str, features=()) -> tuple:
         raise ValueError(f"unknown render mode {mode!r}; known modes: {', '.join(sorted(MODES))}")
     allowed = MODE_FEATURES.get(mode, frozenset())
     unknown = set(features) - allowed
+    if "proxy_start" in features and "skipping" not in features:
+        raise ValueError("the 'proxy_start' feature needs 'skipping' (it reads the occupancy grid)")
     if unknown:
         raise ValueError(f"features {sorted(unknown)} are not available in mode {mode!r}; "
                          f"available: {', '.join(sorted(allowed)) or 'none'}")
@@ -100,6 +104,8 @@ def _create_info(key: tuple):
         info.sampler(4, "FLOAT_2D", "scene_depth_tx")
     if "gradient_opacity" in features:
         info.sampler(5, "FLOAT_1D", "gradient_tx")
+    if "proxy_start" in features:
+        info.sampler(6, "FLOAT_2D", "proxy_tx")
     info.vertex_in(0, "VEC2", "pos")
     info.fragment_out(0, "VEC4", "out_color")
     info.fragment_out(1, "VEC4", "out_aux")
@@ -108,6 +114,26 @@ def _create_info(key: tuple):
     info.vertex_source(glsl_source("fullscreen_vert.glsl"))
     info.fragment_source(fragment_source(key))
     return info
+
+
+def get_proxy_shader():
+    """The object-order skipping pass: proxy faces in, nearest face's world position out."""
+    import gpu
+
+    shader = _cache.get("proxy")
+    if shader is None:
+        iface = gpu.types.GPUStageInterfaceInfo("volray_proxy_iface")
+        iface.smooth("VEC3", "world_pos")
+        info = gpu.types.GPUShaderCreateInfo()
+        info.push_constant("MAT4", "view_projection")
+        info.vertex_in(0, "VEC3", "pos")
+        info.vertex_out(iface)
+        info.fragment_out(0, "VEC4", "out_hit")
+        info.vertex_source(glsl_source("proxy_vert.glsl"))
+        info.fragment_source(glsl_source("proxy_frag.glsl"))
+        shader = gpu.shader.create_from_info(info)
+        _cache["proxy"] = shader
+    return shader
 
 
 def get_shader(mode: str, features=()):

@@ -42,7 +42,16 @@ March march(Ray ray, vec2 span, float jitter)
     return m;
   }
   t_end = min(t_end, visible.y);
-  int k_visible = boundary_before(visible.x, span.x, dt, jitter);
+  float t_visible = visible.x;
+#  ifdef VOLRAY_PROXY_START
+  float cell_exit_unused;
+  if (macro_cell_empty(ray, max(seg_front, visible.x), cell_exit_unused)) {
+    /* The ray starts in empty space: its first visible cell is the nearest proxy face. Where
+     * the proxy drew nothing (a sliver between pixel centres), march as without it. */
+    t_visible = max(t_visible, proxy_start_t(ray, dt));
+  }
+#  endif
+  int k_visible = boundary_before(t_visible, span.x, dt, jitter);
   if (k_visible >= k) {
     k = k_visible + 1;
     seg_front = span.x + (float(k_visible) + jitter) * dt;

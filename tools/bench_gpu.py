@@ -98,7 +98,8 @@ def main(argv=None) -> int:
             rows.append(measure(dense, tf_for("dense"), mode, features, args.size, args.runs))
             print(json.dumps(rows[-1]), flush=True)
     sparse = sparse_volume(int(args.volumes.split(",")[0]))
-    for features, ert in [((), 1.0), ((), 1.0 - 0.5 / 255), (("skipping",), 1.0), (("skipping",), 1.0 - 0.5 / 255)]:
+    for features, ert in [((), 1.0), ((), 1.0 - 0.5 / 255), (("skipping",), 1.0), (("skipping",), 1.0 - 0.5 / 255),
+                          (("skipping", "proxy_start"), 1.0 - 0.5 / 255)]:
         row = measure(sparse, tf_for("sparse"), "composite", features, args.size, args.runs, early_termination=ert)
         row["scene"] = "sparse"
         rows.append(row)

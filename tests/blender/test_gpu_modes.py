@@ -301,3 +301,19 @@ def test_bricks_over_budget_are_drawn_one_at_a_time(scene):
     assert np.abs(frame.color - whole.color).max() < 2e-5
     ref, _ = render_stepped(array, t2w, lut_classify(tf, voxel), view, proj, W, H, dt=step)
     assert np.abs(frame.color - ref).max() < 0.05  # jittered vs unjittered float64: same integral, other grid
+
+
+@pytest.mark.parametrize("cam", ["outside", "inside", "ortho"])
+def test_proxy_start_changes_no_pixel(volray, cam):
+    """Object-order skipping (rasterised faces around visible cells start the rays) = shader skipping."""
+    array = smooth_random_volume(shape=(32, 32, 32), seed=5, scale=3.0)
+    array = np.where(array > 0.72, array, 0.0).astype(np.float32)
+    t2w = box_transform(size=(1.0, 1.0, 1.0), offset=(0.0, 0.0, 0.0))
+    tf = sharp_tf(centre=0.85, width=0.05, ref_length=0.1)
+    view, proj = camera(cam)
+    for extra in ((), ("preintegrated",)):
+        a, _ = gpu_render(array, t2w, tf, view, proj, features=("skipping",) + extra, jitter=True, jitter_seed=2)
+        b, _ = gpu_render(array, t2w, tf, view, proj, features=("skipping", "proxy_start") + extra, jitter=True,
+                          jitter_seed=2)
+        assert np.abs(a.color - b.color).max() < 1e-5, extra
+        assert b.total_samples <= a.total_samples
