@@ -11,7 +11,10 @@ import bpy
 from .. import gpu_shaders
 from .data_cache import DataCache
 
-_volumes: dict = {}
+_volumes: "OrderedDict" = OrderedDict()
+#: Volume textures are kept (least recently used first out) up to this many GPU bytes, so a
+#: time series plays through without keeping one texture per frame; the one just drawn stays.
+MAX_VOLUME_BYTES = 2 << 30
 _luts: dict = {}
 _tables: "OrderedDict" = OrderedDict()
 #: Derived resources kept per kind: TF edits make new keys, old ones age out.
@@ -40,7 +43,33 @@ def gpu_volume(key, array):
         entry = upload_volume(array)
         _volumes[key] = entry
         build_counts["volume"] = build_counts.get("volume", 0) + 1
+        _evict_volumes()
+    else:
+        _volumes.move_to_end(key)
     return entry
+
+
+def _evict_volumes():
+    while len(_volumes) > 1 and sum(v.gpu_bytes for v in _volumes.values()) > MAX_VOLUME_BYTES:
+        _volumes.popitem(last=False)
+
+
+def _key_path(key):
+    """The file path a volume key was made from (keys nest: (data key, 'brick', ...))."""
+    while isinstance(key, tuple) and key and isinstance(key[0], tuple):
+        key = key[0]
+    return key[0] if isinstance(key, tuple) and key else None
+
+
+def release_volume(path: str) -> int:
+    """Drop the cached textures made from one file (a time series moving on); returns how many."""
+    import os
+
+    absolute = os.path.abspath(path)
+    stale = [k for k in _volumes if _key_path(k) == absolute]
+    for k in stale:
+        del _volumes[k]
+    return len(stale)
 
 
 def gpu_lut(key, bake):

@@ -479,9 +479,7 @@ def _release_volume(path: str, options: dict):
 
     from volray.addon import gpu_cache
 
-    absolute = os.path.abspath(path)
-    for key in [k for k in gpu_cache._volumes if isinstance(k, tuple) and k and k[0] == absolute]:
-        del gpu_cache._volumes[key]
+    gpu_cache.release_volume(os.path.abspath(path))
 
 
 def frame_error_message(exc: BaseException) -> str:
