@@ -56,10 +56,19 @@ def _numbers(values, where):
         raise TransferFunctionError(f"{where} must be a list of numbers, got {type(values).__name__}")
     out = []
     for i, v in enumerate(values):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise TransferFunctionError(f"{where}[{i}] must be a finite number, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite_float(v):
+            shown = f"an integer of {len(str(abs(v)))} digits" if isinstance(v, int) else repr(v)
+            raise TransferFunctionError(f"{where}[{i}] must be a finite number, got {shown}")
         out.append(float(v))
     return np.array(out, dtype=np.float64)
+
+
+def _finite_float(v) -> bool:
+    """Whether a JSON number is a finite float (an int beyond float's range is not)."""
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
 
 
 def _strictly_increasing(t):
@@ -75,8 +84,10 @@ def _strictly_increasing(t):
 
 
 def _check_sorted(x, where):
-    if np.any(np.diff(x) < 0):
-        k = int(np.argmax(np.diff(x) < 0)) + 1
+    with np.errstate(over="ignore"):  # x values near +-1e308: their difference may be inf, which is not < 0
+        decreasing = np.diff(x) < 0
+    if np.any(decreasing):
+        k = int(np.argmax(decreasing)) + 1
         raise TransferFunctionError(f"{where}: point {k} (x = {float(x[k])!r}) is below the previous one; "
                                     "x values must not decrease")
 
@@ -251,6 +262,12 @@ def _opacity_points(x, y, midpoint, sharpness, lo, hi):
     return simplify_points(np.column_stack([t, ys]), tolerance=1e-6)
 
 
+def _check_span(lo, hi, where):
+    """The domain's width must be a float (x values of +-1e308 are finite, their difference is not)."""
+    if not math.isfinite(hi - lo):
+        raise TransferFunctionError(f"{where}: the x values span [{lo:g}, {hi:g}], wider than a float can hold")
+
+
 def _check_unit_distance(unit_distance):
     unit_distance = float(unit_distance)
     if not (math.isfinite(unit_distance) and unit_distance > 0):
@@ -300,6 +317,10 @@ def parse_paraview_json(text, name=None, unit_distance=1.0, source="<string>"):
     except json.JSONDecodeError as exc:
         raise TransferFunctionError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, "
                                     f"column {exc.colno}") from exc
+    except ValueError as exc:  # an integer of more than 4300 digits (Python's int limit)
+        raise TransferFunctionError(f"{source}: not a usable colour-map JSON: {exc}") from None
+    except RecursionError:  # arrays or objects nested thousands deep
+        raise TransferFunctionError(f"{source}: not a usable colour-map JSON: nested too deeply") from None
     entries = doc if isinstance(doc, list) else [doc]
     if not entries or not all(isinstance(e, dict) for e in entries):
         raise TransferFunctionError(f"{source}: expected a list of colour-map objects")
@@ -354,6 +375,7 @@ def _paraview_entry(entry, label, unit_distance):
         notes.append("no opacity Points: opacity ramps 0 -> 1 over the colour range (ParaView's default)")
     lo = float(min(rgb_values[0, 0], op[0, 0]))
     hi = float(max(rgb_values[-1, 0], op[-1, 0]))
+    _check_span(lo, hi, "RGBPoints and Points")
     colors = _color_points(rgb_values[:, 0], rgb_values[:, 1:], lo, hi, space)
     opacity = _opacity_points(op[:, 0], op[:, 1], op[:, 2], op[:, 3], lo, hi)
     notes.append(f"colours decoded from sRGB to linear RGB, {space} interpolation resampled "
@@ -378,7 +400,7 @@ def _vp_function(line, width, where):
     if not values:
         raise TransferFunctionError(f"{where}: the line is empty")
     count = values[0]
-    if count != int(count) or int(count) != len(values) - 1:
+    if not math.isfinite(count) or count != int(count) or int(count) != len(values) - 1:
         raise TransferFunctionError(f"{where}: starts with the count {count:g} but {len(values) - 1} values follow")
     count = int(count)
     if count == 0 or count % width:
@@ -455,6 +477,7 @@ def _slicer_vp(text, unit_distance, name):
         raise TransferFunctionError("line 9 (colour transfer): colours must be in [0, 1]")
     lo = float(min(scalar[0, 0], color[0, 0]))
     hi = float(max(scalar[-1, 0], color[-1, 0]))
+    _check_span(lo, hi, "lines 7 and 9")
     colors = _color_points(color[:, 0], color[:, 1:], lo, hi, "RGB")
     ones = np.zeros(len(scalar))
     opacity = _opacity_points(scalar[:, 0], scalar[:, 1], ones + 0.5, ones, lo, hi)

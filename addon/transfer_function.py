@@ -141,7 +141,10 @@ def opacity_from_extinction(kappa, ref_length):
 def _finite(x, where):
     if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
         raise TransferFunctionError(f"{where} must be a number, got {x!r}")
-    value = float(x)
+    try:
+        value = float(x)
+    except OverflowError:  # an int beyond float's range (JSON may hold one)
+        raise TransferFunctionError(f"{where} must be finite, got an integer of {len(str(abs(x)))} digits") from None
     if not math.isfinite(value):
         raise TransferFunctionError(f"{where} must be finite, got {value!r}")
     return value + 0.0  # -0.0 -> 0.0, so equal TFs serialise (and hash) equally
@@ -638,6 +641,12 @@ def _parse_document(text, source):
         raise TransferFunctionError(
             f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"
         ) from exc
+    except TransferFunctionError:  # NaN / Infinity, refused by _reject_constant
+        raise
+    except ValueError as exc:  # an integer of more than 4300 digits (Python's int limit)
+        raise TransferFunctionError(f"{source}: not a usable TF JSON: {exc}") from None
+    except RecursionError:  # arrays or objects nested thousands deep
+        raise TransferFunctionError(f"{source}: not a usable TF JSON: nested too deeply") from None
     if not isinstance(doc, dict):
         raise TransferFunctionError(f"{source}: the top level must be a JSON object, got {type(doc).__name__}")
     return doc

@@ -19,6 +19,7 @@ Data file policy: see :mod:`addon.readers._paths`.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -51,6 +52,11 @@ _SYNONYMS = {
     "binarydatabyteordermsb": "elementbyteordermsb",
 }
 _MAX_HEADER_BYTES = 1 << 20
+# No file VolRay reads holds more voxel bytes than this (1 PiB): a larger DimSize is a corrupt header, and refusing it
+# keeps the size arithmetic inside int64 and never asks for an impossible allocation.
+_MAX_DATA_BYTES = 1 << 50
+# Whole numbers past this are not sizes or offsets of any real file (and would overflow a file seek).
+_MAX_INT = 1 << 62
 
 
 def parse_mhd_header(path) -> tuple[dict[str, tuple[int, str, str]], int]:
@@ -79,7 +85,7 @@ def parse_mhd_header(path) -> tuple[dict[str, tuple[int, str, str]], int]:
                 raise VolumeReadError(
                     f"{path}: no 'ElementDataFile' within {_MAX_HEADER_BYTES} bytes; is this a MetaImage?"
                 )
-            line = raw_line.decode("latin-1").rstrip("\r\n")
+            line = _decode_line(raw_line).rstrip("\r\n")
             if not line.strip() or line.lstrip().startswith("#"):
                 continue
             if "=" not in line:
@@ -96,6 +102,19 @@ def parse_mhd_header(path) -> tuple[dict[str, tuple[int, str, str]], int]:
     raise VolumeReadError(f"{path}: no 'ElementDataFile' tag; a MetaImage header must end with one")
 
 
+def _decode_line(raw_line: bytes) -> str:
+    """A header line as text: UTF-8 (how tools write non-ASCII file names, 'crâne 1.raw'), else latin-1, which maps
+    every byte to a character, so odd bytes in a comment never stop the parse.
+
+    >>> _decode_line("data file: crâne 1.raw".encode()), _decode_line(b"# \\xff")
+    ('data file: crâne 1.raw', '# ÿ')
+    """
+    try:
+        return raw_line.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw_line.decode("latin-1")
+
+
 def _error(path, tags, key: str, problem: str) -> VolumeReadError:
     number, line, _ = tags[key]
     return VolumeReadError(f"{path}, line {number} {line!r}: {problem}")
@@ -110,7 +129,10 @@ def _numbers(path, tags, key: str, count: int | None, kind=float) -> list | None
         raise _error(path, tags, key, "expected numbers") from None
     if count is not None and len(values) != count:
         raise _error(path, tags, key, f"expected {count} numbers, found {len(values)}")
-    if not all(np.isfinite(values)):
+    if kind is int:  # Python ints are exact and finite, but may be too large for numpy or a file offset
+        if any(abs(v) > _MAX_INT for v in values):
+            raise _error(path, tags, key, "a number is too large for any file")
+    elif not all(math.isfinite(v) for v in values):
         raise _error(path, tags, key, "numbers must be finite")
     return values
 
@@ -173,6 +195,8 @@ def read_mhd(path, mmap: bool = True) -> LoadedVolume:
     sizes = _numbers(path, tags, "dimsize", ndims, int)
     if any(n < 1 for n in sizes):
         raise _error(path, tags, "dimsize", f"every size must be >= 1, got {sizes}")
+    if math.prod(sizes) * 8 > _MAX_DATA_BYTES:  # checked with the widest type, before the type is known
+        raise _error(path, tags, "dimsize", f"{sizes} voxels are more than any file holds; is the header corrupt?")
     if ndims == 4:
         if sizes[3] != 1:
             raise _error(path, tags, "dimsize", "a 4D image needs a last axis of size 1 (time series unsupported)")
@@ -199,16 +223,21 @@ def read_mhd(path, mmap: bool = True) -> LoadedVolume:
         # ITK: numbers [3a : 3a + 3] are the direction of index axis a, i.e. column a of the matrix.
         columns = np.array(values).reshape(ndims, ndims)[:3, :3]
         direction = columns.T
-        if abs(np.linalg.det(direction)) < 1e-9:
+        with np.errstate(over="ignore", invalid="ignore"):  # huge entries: refused below, without a warning
+            singular = not abs(np.linalg.det(direction)) >= 1e-9
+        if singular:
             raise _error(path, tags, "transformmatrix", "the direction matrix is singular")
-    index_to_object = index_to_object_matrix(spacing, offset, direction)
+    with np.errstate(over="ignore", invalid="ignore"):  # refused just below, without a warning
+        index_to_object = index_to_object_matrix(spacing, offset, direction)
+    if not np.all(np.isfinite(index_to_object)):
+        raise _error(path, tags, spacing_key, "spacing times the direction matrix overflows; is the header corrupt?")
 
     if not _flag(path, tags, "binarydata", True):
         raise _error(path, tags, "elementdatafile", "ASCII MetaImage data ('BinaryData = False') is not supported")
     name = tags["elementdatafile"][2]
     if name.upper() == "LOCAL":
         data_path, start = path, header_end
-    elif name.split()[0].upper() == "LIST" or "%" in name:  # MetaIO's own test; a file name may have spaces
+    elif (name.split() or [""])[0].upper() == "LIST" or "%" in name:  # MetaIO's test; a name may have spaces
         raise _error(path, tags, "elementdatafile", "multi-file data (LIST or a numbered pattern) is not supported")
     else:
         data_path, note = resolve_data_file(path, name)

@@ -20,6 +20,7 @@ The header is parsed as text only; no value is ever evaluated.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -58,6 +59,11 @@ _FIELD_ALIASES = {"datafile": "data file", "lineskip": "line skip", "byteskip": 
                   "centerings": "centers"}  # fmt: skip
 # A header longer than this is not a header (an attached file without the blank separator line, or junk).
 _MAX_HEADER_BYTES = 1 << 20
+# No file VolRay reads holds more voxel bytes than this (1 PiB); a larger 'sizes' is a corrupt header, and refusing it
+# here keeps the size arithmetic inside int64 and never asks for an impossible allocation.
+_MAX_DATA_BYTES = 1 << 50
+# Skips and sizes past this are not offsets into any real file (and would overflow a file seek).
+_MAX_INT = 1 << 62
 
 
 class NrrdHeader:
@@ -135,8 +141,7 @@ def parse_nrrd_header(path) -> NrrdHeader:
                     f"{path}: header longer than {_MAX_HEADER_BYTES} bytes without the blank line that ends it; "
                     "is this a NRRD file?"
                 )
-            # latin-1 maps every byte to a character, so odd bytes in comments never stop the parse.
-            line = raw_line.decode("latin-1").rstrip("\r\n")
+            line = _decode_line(raw_line).rstrip("\r\n")
             if not line.strip():
                 header.data_offset = f.tell()
                 break
@@ -144,6 +149,19 @@ def parse_nrrd_header(path) -> NrrdHeader:
                 continue
             _parse_line(header, number, line)
     return header
+
+
+def _decode_line(raw_line: bytes) -> str:
+    """A header line as text: UTF-8 (how tools write non-ASCII file names, 'crâne 1.raw'), else latin-1, which maps
+    every byte to a character, so odd bytes in a comment never stop the parse.
+
+    >>> _decode_line("data file: crâne 1.raw".encode()), _decode_line(b"# \\xff")
+    ('data file: crâne 1.raw', '# ÿ')
+    """
+    try:
+        return raw_line.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw_line.decode("latin-1")
 
 
 def _parse_line(header: NrrdHeader, number: int, line: str) -> None:
@@ -172,9 +190,22 @@ def _parse_line(header: NrrdHeader, number: int, line: str) -> None:
 
 def _ints(header: NrrdHeader, field: str) -> list[int]:
     try:
-        return [int(token) for token in header.fields[field].split()]
+        values = [int(token) for token in header.fields[field].split()]
     except ValueError:
         raise header.error(field, f"{field!r} must be whole numbers") from None
+    if any(abs(v) > _MAX_INT for v in values):
+        raise header.error(field, f"{field!r} has a number too large for any file")
+    return values
+
+
+def _one_int(header: NrrdHeader, field: str, default: int) -> int:
+    """A field holding one whole number (``line skip``, ``byte skip``), or ``default`` when absent."""
+    if field not in header.fields:
+        return default
+    values = _ints(header, field)
+    if len(values) != 1:
+        raise header.error(field, f"{field!r} must be one whole number, found {len(values)}")
+    return values[0]
 
 
 def _vector(header: NrrdHeader, field: str, text: str) -> list[float] | None:
@@ -253,6 +284,9 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
         raise header.error("sizes", f"'dimension: {dims[0]}' needs {dims[0]} sizes, found {len(sizes)}")
     if any(n < 1 for n in sizes):
         raise header.error("sizes", f"every size must be >= 1, got {sizes}")
+    if math.prod(sizes) * numpy_dtype(code).itemsize > _MAX_DATA_BYTES:
+        raise header.error("sizes", f"sizes {sizes} give more than {_MAX_DATA_BYTES} bytes of voxels; is the header "
+                                    "corrupt?")
 
     directions = _vectors(header, "space directions") if "space directions" in header.fields else None
     if directions is not None and len(directions) != len(sizes):
@@ -290,8 +324,12 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
             if len(vector) != 3:
                 raise header.error("space directions", f"vectors must have 3 components, got {len(vector)}")
         matrix = np.array(directions, dtype=np.float64).T  # columns are the index axes
-        spacing = np.linalg.norm(matrix, axis=0)
-        if np.any(spacing == 0) or abs(np.linalg.det(matrix)) < 1e-12 * np.prod(spacing):
+        with np.errstate(over="ignore", invalid="ignore"):  # huge vectors: refused just below, no warning
+            spacing = np.linalg.norm(matrix, axis=0)
+            independent = abs(np.linalg.det(matrix)) >= 1e-12 * np.prod(spacing)
+        if not np.all(np.isfinite(spacing)):
+            raise header.error("space directions", "the direction vectors are too long to be voxel sizes")
+        if np.any(spacing == 0) or not independent:
             raise header.error("space directions", "the directions are zero or not independent")
         direction = matrix / spacing
     else:
@@ -323,7 +361,7 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
 
     if "data file" in header.fields:
         name = header.fields["data file"]
-        if name.split()[0].upper() == "LIST" or "%" in name:
+        if (name.split() or [""])[0].upper() == "LIST" or "%" in name:  # an empty name: resolve_data_file says so
             raise header.error("data file", "multi-file data (LIST or a numbered pattern) is not supported")
         data_path, note = resolve_data_file(path, name)
         check_data_file(path, data_path, note)
@@ -333,8 +371,8 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
     else:
         raise VolumeReadError(f"{path}: a detached header needs a 'data file:' field naming the voxel file")
 
-    line_skip = _ints(header, "line skip")[0] if "line skip" in header.fields else 0
-    byte_skip = _ints(header, "byte skip")[0] if "byte skip" in header.fields else 0
+    line_skip = _one_int(header, "line skip", 0)
+    byte_skip = _one_int(header, "byte skip", 0)
     if line_skip < 0:
         raise header.error("line skip", "line skip must be >= 0")
     if byte_skip < -1:

@@ -8,6 +8,7 @@ because such files are a compressed copy of a whole raw file.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -257,6 +258,9 @@ _BYTE_ORDERS = {
 _AMBIGUOUS_WORDS = {"byte", "real", "single"}
 # Suffixes that are not part of the name's tokens (".raw.gz" is two of them).
 _SUFFIXES = {".raw", ".gz", ".dat", ".bin", ".img", ".vol"}
+# Longer runs of digits are not sizes or spacings (and would not survive float conversion exactly): ignored, like any
+# other unrecognised part of a name.
+_MAX_DIGITS = 15
 
 
 def parse_raw_filename(name) -> RawFilenameHints:
@@ -292,10 +296,12 @@ def parse_raw_filename(name) -> RawFilenameHints:
     shape = spacing = dtype = byte_order = None
     for match in _TRIPLE.finditer(stem):
         parts = match.groups()
+        if any(len(p) > _MAX_DIGITS for p in parts):
+            continue  # no real size or spacing has that many digits (and int() refuses over 4300 of them)
         if any("." in p for p in parts):
             if spacing is None:
                 values = tuple(float(p) for p in parts)
-                spacing = values if all(v > 0 for v in values) else None
+                spacing = values if all(0 < v < math.inf for v in values) else None
         elif shape is None:
             values = tuple(int(p) for p in parts)
             shape = values if all(v > 0 for v in values) else None
