@@ -178,9 +178,10 @@ def parse_triple(text: str, name: str, kind=float) -> tuple:
     parts = [p.strip() for p in str(text).replace("x", ",").split(",")]
     try:
         values = tuple(kind(p) for p in parts)
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(v > 0 and math.isfinite(v) for v in values):
+        valid = len(values) == 3 and all(v > 0 and math.isfinite(v) for v in values)
+    except (ValueError, OverflowError):  # int too large for a float: not a size anyone has
+        valid = False
+    if not valid:
         raise BatchUsageError(f"{name} must be three positive numbers X,Y,Z, got {text!r}")
     return values
 

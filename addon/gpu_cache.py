@@ -15,6 +15,11 @@ _volumes: "OrderedDict" = OrderedDict()
 #: Volume textures are kept (least recently used first out) up to this many GPU bytes, so a
 #: time series plays through without keeping one texture per frame; the one just drawn stays.
 MAX_VOLUME_BYTES = 2 << 30
+#: A texture (and its file's arrays) not drawn in this many draws is dropped: deleted objects
+#: and replaced files do not hold memory until the byte bound is reached.
+UNUSED_DRAWS = 8
+_generation = 0
+_last_drawn: dict = {}  # volume key -> generation of its last draw
 _luts: dict = {}
 _tables: "OrderedDict" = OrderedDict()
 #: Derived resources kept per kind: TF edits make new keys, old ones age out.
@@ -40,13 +45,56 @@ def gpu_volume(key, array):
 
     entry = _volumes.get(key)
     if entry is None:
+        _drop_older_versions(key)
         entry = upload_volume(array)
         _volumes[key] = entry
         build_counts["volume"] = build_counts.get("volume", 0) + 1
         _evict_volumes()
     else:
         _volumes.move_to_end(key)
+    _last_drawn[key] = _generation
     return entry
+
+
+def _data_key(key):
+    """The data cache's key inside a volume key (keys nest: (data key, 'brick', ...))."""
+    while isinstance(key, tuple) and key and isinstance(key[0], tuple):
+        key = key[0]
+    return key if isinstance(key, tuple) else None
+
+
+def _version(data_key) -> tuple:
+    """What changes when the file changes: sizes, mtimes and the data file's stat, not the options."""
+    return tuple(data_key[1:3]) + tuple(data_key[4:])
+
+
+def _drop_older_versions(key):
+    """A new version of a file replaces the textures of its older versions at once."""
+    new = _data_key(key)
+    if new is None:
+        return
+    for old in [k for k in _volumes if (d := _data_key(k)) is not None and d[0] == new[0]
+                and _version(d) != _version(new)]:
+        del _volumes[old]
+        _last_drawn.pop(old, None)
+
+
+def begin_draw():
+    """Called once per frame or redraw before the volumes are gathered."""
+    global _generation
+    _generation += 1
+
+
+def end_draw():
+    """Drop textures and arrays that have not been drawn for ``UNUSED_DRAWS`` draws."""
+    stale = [k for k in _volumes if _last_drawn.get(k, -1) < _generation - UNUSED_DRAWS]
+    for k in stale:
+        del _volumes[k]
+        _last_drawn.pop(k, None)
+    if _data_cache is not None:
+        recent = {d[0] for k in _volumes if (d := _data_key(k)) is not None}
+        recent |= {d[0] for k, g in _last_drawn.items() if (d := _data_key(k)) is not None}
+        _data_cache.forget_paths_except(recent)
 
 
 def _evict_volumes():
@@ -55,10 +103,9 @@ def _evict_volumes():
 
 
 def _key_path(key):
-    """The file path a volume key was made from (keys nest: (data key, 'brick', ...))."""
-    while isinstance(key, tuple) and key and isinstance(key[0], tuple):
-        key = key[0]
-    return key[0] if isinstance(key, tuple) and key else None
+    """The file path a volume key was made from."""
+    data = _data_key(key)
+    return data[0] if data else None
 
 
 def release_volume(path: str) -> int:
@@ -111,6 +158,7 @@ def stats() -> dict:
 
 def free_all():
     _volumes.clear()
+    _last_drawn.clear()
     _luts.clear()
     _tables.clear()
     gpu_shaders.free_shaders()
@@ -123,11 +171,27 @@ def _on_load_pre(*_args):
     free_all()
 
 
+@bpy.app.handlers.persistent
+def _on_exit(*_args):
+    # GPU objects must go before Blender tears the GPU module down. At interpreter exit module
+    # functions may already be gone, so only the stores themselves are touched.
+    for store in (_volumes, _last_drawn, _luts, _tables):
+        if store is not None:
+            store.clear()
+    shader_cache = getattr(gpu_shaders, "_cache", None)
+    if shader_cache is not None:
+        shader_cache.clear()
+
+
 def register():
     bpy.app.handlers.load_pre.append(_on_load_pre)
+    if hasattr(bpy.app.handlers, "exit_pre"):
+        bpy.app.handlers.exit_pre.append(_on_exit)
 
 
 def unregister():
     if _on_load_pre in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(_on_load_pre)
+    if _on_exit in getattr(bpy.app.handlers, "exit_pre", ()):
+        bpy.app.handlers.exit_pre.remove(_on_exit)
     free_all()

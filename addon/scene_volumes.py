@@ -249,6 +249,7 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
     of volumes too large for one texture.
     """
     last_warnings.clear()
+    gpu_cache.begin_draw()
     frame = depsgraph.scene.frame_current  # the evaluated scene's frame, also in batch and farm renders
     volumes = [_load(obj, matrix_world, frame) for obj, matrix_world in volray_objects(depsgraph)]
     step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
@@ -258,6 +259,7 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
     items = []
     for sv in volumes:
         items += _draw_items(sv, render_settings, step_world, step_world / sv.world_voxel, view, projection)
+    gpu_cache.end_draw()
     return items, step_world
 
 

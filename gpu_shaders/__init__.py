@@ -143,7 +143,11 @@ def get_shader(mode: str, features=()):
     key = shader_key(mode, features)
     shader = _cache.get(key)
     if shader is None:
-        shader = gpu.shader.create_from_info(_create_info(key))
+        try:
+            shader = gpu.shader.create_from_info(_create_info(key))
+        except Exception as exc:  # Blender says only "Shader Compile Error, see console"
+            raise RuntimeError(f"the GLSL program for mode {mode!r} with features {list(key[1]) or 'none'} did not "
+                               f"compile ({exc}); the GPU driver's log is on the console") from exc
         _cache[key] = shader
     return shader
 

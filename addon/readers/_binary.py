@@ -137,6 +137,15 @@ def _size_hint(voxels: int, header: int, actual: int, itemsize: int) -> str:
     return "; ".join(hints)
 
 
+def _allocate(path, shape_zyx, dtype, description) -> np.ndarray:
+    """The destination array; a size this machine cannot hold is the header's problem, said so."""
+    try:
+        return np.empty(shape_zyx, dtype=dtype)
+    except (MemoryError, ValueError) as exc:
+        raise VolumeReadError(f"{path}: cannot allocate {description} bytes for the volume ({exc}); "
+                              "check the header's sizes, or downsample the data first") from None
+
+
 def read_block(
     path,
     dtype: np.dtype,
@@ -217,7 +226,7 @@ def read_block(
                 # The memmap keeps its own file handle; closing ``f`` afterwards is fine.
                 return np.memmap(path, dtype=dtype.newbyteorder("="), mode="r", offset=offset, shape=shape_zyx)
             f.seek(offset)
-            array = np.empty(shape_zyx, dtype=dtype)
+            array = _allocate(path, shape_zyx, dtype, description)
             got = _fill(f.readinto, array)
             if got != nbytes:  # the file shrank between the size check and the read
                 raise VolumeReadError(f"{path}: file has {offset + got} bytes, expected {offset + nbytes}; re-read it")
@@ -225,7 +234,7 @@ def read_block(
             if data_at_end:
                 raise VolumeReadError(f"{path}: data at the end of the file (-1 skip) is not possible with compression")
             f.seek(offset)
-            array = np.empty(shape_zyx, dtype=dtype)
+            array = _allocate(path, shape_zyx, dtype, description)
             _read_compressed(path, f, compression, array, skip_decompressed, description)
     if not dtype.isnative and dtype.itemsize > 1:
         array.byteswap(inplace=True)  # in place: no second copy of the volume

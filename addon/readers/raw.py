@@ -68,6 +68,16 @@ def canonical_dtype(name: str) -> str:
     return _DTYPE_ALIASES[key]
 
 
+def _whole_number(value) -> int:
+    """An exact integer (no trip through float, which rounds sizes past 2^53): 64, '64', 64.0."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return int(value)
+    number = float(value)
+    if not number.is_integer():
+        raise ValueError(f"{value!r} is not a whole number")
+    return int(str(value)) if isinstance(value, str) and str(value).strip().lstrip("+-").isdigit() else int(number)
+
+
 def _three(value, name: str, kind=float) -> tuple:
     try:
         items = tuple(kind(v) for v in value)
@@ -117,11 +127,10 @@ class RawOptions:
 
     def __post_init__(self):
         # Normalise here so every consumer sees canonical values, and bad ones fail where they were given.
-        shape = _three(self.shape, "shape", float)
-        if any(n < 1 or n != int(n) for n in shape):
-            shown = tuple(int(n) if n == int(n) else n for n in shape)
-            raise VolumeReadError(f"every dimension must be a whole number >= 1, got (x, y, z) = {shown}")
-        object.__setattr__(self, "shape", tuple(int(n) for n in shape))
+        shape = _three(self.shape, "shape", _whole_number)
+        if any(n < 1 for n in shape):
+            raise VolumeReadError(f"every dimension must be a whole number >= 1, got (x, y, z) = {shape}")
+        object.__setattr__(self, "shape", shape)
         object.__setattr__(self, "dtype", canonical_dtype(self.dtype))
         byte_order = str(self.byte_order).lower()
         byte_order = {"le": "little", "be": "big", "<": "little", ">": "big"}.get(byte_order, byte_order)

@@ -8,8 +8,8 @@ Bounds asserted (measured by ``tools.soak``, which runs 50 cycles and 2 x 200 fr
   live GPU textures, shaders, uniform buffers and frame buffers and every cache size stay constant, and RSS grows
   less than 10 MiB (measured: under 1 MiB);
 * loading a file (``load_pre``) frees every cached GPU resource;
-* a deleted object's texture leaves the cache once the volume budget is spent (the LRU, with a lowered budget);
-  released at once when its object is deleted or its file replaced (xfail: kept until the 2 GiB budget is spent).
+* a deleted object's texture leaves the cache once the volume budget is spent (the LRU, with a lowered budget),
+  and after ``gpu_cache.UNUSED_DRAWS`` draws without it; a replaced file's texture is released at once.
 """
 
 import os
@@ -101,8 +101,6 @@ def test_reloaded_file_renders_the_new_data(volray, tmp_path):
     assert np.abs(after - before).max() > 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason="data_cache.file_key stats only the header: a new data file behind an "
-                                       "unchanged .nhdr/.mhd is not re-read (see the issue 9 report)")
 def test_replaced_data_file_behind_an_unchanged_header_is_read_again(volray, tmp_path):
     soak.build_scene(tmp_path)
     before = _frame_color()
@@ -113,9 +111,6 @@ def test_replaced_data_file_behind_an_unchanged_header_is_read_again(volray, tmp
     assert np.abs(after - before).max() > 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason="gpu_cache keeps volume textures by LRU up to MAX_VOLUME_BYTES (2 GiB): a "
-                                       "replaced file's texture is not released when its new version is uploaded "
-                                       "(see the issue 9 report)")
 def test_reloaded_file_replaces_its_texture_in_the_cache(volray, tmp_path):
     from volray.addon import gpu_cache
 
@@ -126,8 +121,6 @@ def test_reloaded_file_replaces_its_texture_in_the_cache(volray, tmp_path):
     assert gpu_cache.stats()["volumes"] == 1
 
 
-@pytest.mark.xfail(strict=True, reason="gpu_cache keeps a deleted object's texture until MAX_VOLUME_BYTES (2 GiB) "
-                                       "of other volumes push it out (see the issue 9 report)")
 def test_deleted_object_texture_leaves_the_cache(volray, tmp_path):
     from volray.addon import gpu_cache, objects
 

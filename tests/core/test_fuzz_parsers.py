@@ -109,9 +109,6 @@ def test_nrrd_huge_byte_skip_with_ascii_data_raises_volume_read_error(tmp_path):
         nrrd.read_nhdr(path)
 
 
-@pytest.mark.xfail(strict=True, raises=MemoryError,
-                   reason="addon/readers/_binary.read_block allocates np.empty(shape) for compressed data without "
-                          "catching MemoryError (fix described in the issue 9 report)")
 def test_compressed_data_too_large_for_memory_raises_volume_read_error(tmp_path):
     path = _nhdr(tmp_path, "data file: v.raw\n", encoding="gzip", data=gzip.compress(bytes(8)))
     path.write_text(path.read_text().replace("sizes: 2 2 2", "sizes: 100000 100000 100000"))  # 1e15 bytes
@@ -207,9 +204,6 @@ def test_importers_still_read_their_minimal_files():
     assert np.isfinite(tfm.from_json(GOOD_TF).bake(size=8).table).all()
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError,
-                   reason="addon/batch.parse_triple calls math.isfinite on an int beyond float's range; argparse "
-                          "turns only ValueError/TypeError into a usage error (fix in the issue 9 report)")
 def test_cli_triple_with_a_huge_integer_is_a_usage_error(capsys):
     with pytest.raises(SystemExit) as exc:
         batch.parse_args(["v.raw", "--shape", "1,1," + "9" * 400])
