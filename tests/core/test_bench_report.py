@@ -1,0 +1,81 @@
+"""The benchmark's pure statistics (tools/bench/report.py): what the reported numbers mean."""
+
+import math
+
+import pytest
+
+from tools.bench.report import fit_slope, headline, pareto_front, speedups, time_to_error, timing_stats
+
+
+def test_timing_stats_median_of_even_count_and_quartiles():
+    s = timing_stats([4.0, 1.0, 3.0, 2.0])
+    assert s["median"] == 2.5
+    assert (s["min"], s["max"], s["runs"]) == (1.0, 4.0, 4)
+    assert s["q1"] <= s["median"] <= s["q3"]
+
+
+def test_timing_stats_rejects_no_runs():
+    with pytest.raises(ValueError):
+        timing_stats([])
+
+
+def test_pareto_front_drops_dominated_and_ties_and_nonfinite():
+    points = [(1.0, 0.5), (1.0, 0.4), (2.0, 0.4), (3.0, 0.1), (2.5, float("inf")), (0.5, 0.9), (4.0, 0.2)]
+    assert pareto_front(points) == [5, 1, 3]
+
+
+def test_fit_slope_recovers_order_and_ignores_floor():
+    steps = [2.0, 1.0, 0.5, 0.25, 0.125]
+    errors = [3e-2 * s for s in steps[:3]] + [1e-9, 1e-9]  # first order, then at the reference floor
+    slope, intercept = fit_slope(steps, errors, floor=1e-6)
+    assert slope == pytest.approx(1.0, abs=1e-12)
+    assert math.exp(intercept) == pytest.approx(3e-2)
+
+
+def test_fit_slope_needs_two_distinct_steps():
+    assert all(math.isnan(v) for v in fit_slope([1.0, 1.0], [0.1, 0.2]))
+    assert all(math.isnan(v) for v in fit_slope([1.0], [0.1]))
+
+
+def test_time_to_error_interpolates_log_log_between_bracketing_front_points():
+    pts = [(1.0, 1e-1), (10.0, 1e-3), (5.0, 5e-1)]  # the last one is dominated
+    assert time_to_error(pts, 1e-2) == pytest.approx(math.sqrt(10.0))
+    assert time_to_error(pts, 1e-3) == pytest.approx(10.0)
+
+
+def test_time_to_error_no_extrapolation():
+    assert time_to_error([(2.0, 1e-4), (3.0, 1e-5)], 1e-3) == 2.0  # fastest already good enough
+    assert time_to_error([(2.0, 1e-2), (3.0, 5e-3)], 1e-3) is None  # never reached
+    assert time_to_error([], 1e-3) is None
+
+
+def test_speedups_per_target_and_unreached():
+    s = speedups([(1.0, 1e-4)], [(8.0, 2e-3)], targets=(1 / 255, 1e-3))
+    assert s[f"{1 / 255:.6g}"]["speedup"] == pytest.approx(8.0)
+    assert s["0.001"]["peer_seconds"] is None and s["0.001"]["speedup"] is None
+
+
+def test_headline_pairs_volray_with_each_peer_of_the_scene():
+    def rec(renderer, t, e, method="m"):
+        return {"renderer": renderer, "scene": "a", "method": method, "family": method,
+                "time": {"median": t}, "error": {"max_abs": e}}
+
+    results = {"scenes": {"a": {}}, "records": [rec("volray", 0.1, 1e-4), rec("volray", 0.05, 1e-2),
+                                                rec("volray", 0.01, 0.0, method="fetch_only"),
+                                                rec("vtk", 1.0, 1e-4), rec("cycles", 5.0, 1e-1)]}
+    rows = {r["peer"]: r["speedups"] for r in headline(results)}
+    assert set(rows) == {"vtk", "cycles"}
+    # VolRay reaches 1e-3 half way (log-log) between 0.05 s @ 1e-2 and 0.1 s @ 1e-4; fetch_only is no method
+    assert rows["vtk"]["0.001"]["volray_seconds"] == pytest.approx(math.sqrt(0.05 * 0.1))
+    assert rows["vtk"]["0.001"]["speedup"] == pytest.approx(1.0 / math.sqrt(0.05 * 0.1))
+    assert rows["cycles"]["0.001"]["peer_seconds"] is None
+
+
+def test_at_peer_best_compares_at_the_peers_most_accurate_setting():
+    from tools.bench.report import at_peer_best
+
+    best = at_peer_best([(0.01, 1e-1), (0.1, 1e-3)], [(2.0, 5e-2), (8.0, 1e-2), (9.0, float("nan"))])
+    assert best["target"] == 1e-2 and best["peer_seconds"] == 8.0
+    assert best["volray_seconds"] == pytest.approx(0.01 * 10 ** 0.5)  # half way, log-log
+    assert best["speedup"] == pytest.approx(8.0 / (0.01 * 10 ** 0.5))
+    assert at_peer_best([(1.0, 1e-1)], [(2.0, 1e-3)])["speedup"] is None  # VolRay never as accurate

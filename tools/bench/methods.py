@@ -1,0 +1,142 @@
+"""VolRay methods swept by the benchmark, and the timed GPU runs (need a GPU context).
+
+Families (``family`` in results.json):
+
+* ``pow``: plain post-classification with the classical opacity correction
+  ``1 - (1 - alpha_ref)^(dt / L_ref)`` in float32: a benchmark-only shader (``pow_variant``);
+* ``extinction``: post-classification with VolRay's guarded extinction form (the product shader);
+* ``preint``: VolRay's pre-integrated variant (256 x 256 table rebuilt per step, build time reported);
+* ``+skip``: the same with empty-space skipping; ``/R8`` ``/R16`` ``/R32F``: storage (from the dtype);
+  ``et=``: early-termination threshold (default ``1 - 0.5/255``; ``1`` is off);
+* ``fetch_only``: the product's benchmark mode, one trilinear fetch per step: the throughput limit.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .report import timing_stats
+from .scenes import cast_storage, scene_camera
+
+DEFAULT_ET = 1.0 - 0.5 / 255.0
+STEPS = (2.0, 1.0, 0.5, 0.25, 0.125)
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    family: str
+    features: tuple = ()
+    storage: str = ""  # "" = the scene's own dtype
+    early_termination: float = DEFAULT_ET
+    steps: tuple = STEPS
+    mode: str = "composite"
+
+
+def methods_for(scene, quick: bool) -> list:
+    """The sweep for one scene (smaller for --quick)."""
+    out = [Method("pow", "pow"), Method("extinction", "extinction"), Method("preint", "preint", ("preintegrated",)),
+           Method("fetch_only", "fetch_only", mode="fetch_only")]
+    if "sparse" in scene.tags or scene.name == "sharp":
+        out += [Method("extinction+skip", "extinction", ("skipping",)),
+                Method("preint+skip", "preint", ("preintegrated", "skipping"))]
+    if "storage" in scene.tags or scene.name == "smoke":
+        own = {"int16": "R16", "uint16": "R16", "uint8": "R8"}.get(str(scene.array.dtype), "R32F")
+        for fmt in ("R8", "R16", "R32F"):
+            if fmt != own:
+                out.append(Method(f"extinction/{fmt}", "extinction", storage=fmt,
+                                  steps=STEPS if not quick else (1.0, 0.25)))
+    if scene.name in ("ct", "smoke"):
+        et_steps = (1.0, 0.25) if quick else (1.0, 0.5, 0.25)
+        for et in (1.0, 0.99, 0.95):
+            out.append(Method(f"extinction et={et:g}", "extinction", early_termination=et, steps=et_steps))
+    return out
+
+
+def _lattice(image, stride):
+    return image[::stride, ::stride] if stride > 1 else image
+
+
+def run_scene(scene, reference, methods, width, height, runs, warmup, stride, log=print) -> list:
+    """Time every method and step on the GPU and measure its error; returns result records."""
+    from volray.addon import gpu_renderer
+    from volray.addon.gpu_params import MarchSettings
+    from volray.addon.metrics import image_error
+    from volray.addon.transfer_function import Lut
+
+    from .pow_variant import pow_lut_table, render_pow_frame
+
+    view, proj = scene_camera(scene, width, height)
+    records = []
+    for method in methods:
+        array, tf, storage_info = scene.array, scene.tf, {"dtype": str(scene.array.dtype)}
+        if method.storage:
+            array, tf, storage_info = cast_storage(scene, method.storage)
+        for step_voxels in method.steps:
+            step = step_voxels * scene.voxel_size
+            setup_start = time.perf_counter()
+            item = gpu_renderer.make_draw_item(array, scene.texture_to_world, tf, step_world=step,
+                                               voxel_size=scene.voxel_size, mode=method.mode,
+                                               features=method.features)
+            if method.family == "pow":
+                lut = tf.bake(voxel_size=scene.voxel_size)
+                item.lut = gpu_renderer.upload_lut(pow_lut_table(lut, scene.ref_length), lut.domain)
+            setup_seconds = time.perf_counter() - setup_start
+            settings = MarchSettings(step, early_termination=method.early_termination)
+
+            def frame():
+                if method.family == "pow":
+                    return render_pow_frame(item, scene.ref_length, view, proj, width, height, settings)
+                return gpu_renderer.render_frame([item], view, proj, width, height, settings)
+
+            first = frame()
+            compile_seconds = first.stats.get("compile_seconds", 0.0)
+            for _ in range(max(warmup - 1, 0)):
+                frame()
+            times, result = [], first
+            for _ in range(runs):
+                result = frame()
+                times.append(result.seconds)
+            stats = timing_stats(times)
+            samples = result.total_samples
+            record = {
+                "renderer": "volray", "scene": scene.name, "method": method.name, "family": method.family,
+                "settings": {"features": list(method.features), "storage": item.volume.texture_format,
+                             "dtype": storage_info["dtype"], "early_termination": method.early_termination,
+                             "jitter": False, "mode": method.mode},
+                "step_voxels": step_voxels, "step_world": step, "width": width, "height": height,
+                "time": stats, "compile_seconds": compile_seconds, "first_frame_seconds": first.seconds,
+                "setup_seconds": setup_seconds, "samples": samples,
+                "samples_per_second": samples / stats["median"] if stats["median"] > 0 else None,
+                "truncated_rays": result.truncated_rays,
+                "memory": {"gpu_bytes": _gpu_bytes(item), "host_peak_rss_bytes": _peak_rss()},
+                "error": None,
+            }
+            if method.mode != "fetch_only":
+                err = image_error(_lattice(result.color, stride), reference)
+                record["error"] = err
+            records.append(record)
+            e = record["error"]
+            log(f"  {scene.name:7s} {method.name:24s} step {step_voxels:5.3g}  {stats['median'] * 1e3:8.1f} ms  "
+                f"{samples / max(stats['median'], 1e-12) / 1e6:7.1f} M/s"
+                + (f"  max {e['max_abs']:.2e}  rmse {e['rmse']:.2e}" if e else ""))
+            del item, first, result
+    return records
+
+
+def _gpu_bytes(item) -> int:
+    total = item.volume.gpu_bytes + item.lut.size * 16
+    if item.preintegration is not None:
+        total += item.preintegration.size ** 2 * 16
+    if item.occupancy is not None:
+        total += int(np.prod(item.occupancy.size)) if hasattr(item.occupancy, "size") else 0
+    return int(total)
+
+
+def _peak_rss() -> int:
+    import resource
+
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024

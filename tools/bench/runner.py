@@ -1,0 +1,222 @@
+"""``./volray bench [--quick]``: the speed-versus-error benchmark (see tools/bench/__init__.py)."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+REQUIREMENTS = Path(__file__).resolve().parent / "requirements.txt"
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="volray bench", description="VolRay speed-versus-error benchmark")
+    p.add_argument("--quick", action="store_true", help="small images and sweeps, one peer scene (a few minutes)")
+    p.add_argument("--out", default=str(ROOT / "out" / "bench"), help="output folder (default out/bench)")
+    p.add_argument("--scenes", default="", help="comma-separated subset of scenes (default: all)")
+    p.add_argument("--peers", default="cycles,eevee,vtk", help="comma-separated peers, or 'none'")
+    p.add_argument("--peer-scenes", default="", help="scenes the peers render (default: ct, plus smoke in the full run)")
+    p.add_argument("--size", type=int, default=0, help="image width and height (default 128 quick, 512 full)")
+    p.add_argument("--runs", type=int, default=0, help="timed runs per setting (default 3 quick, 5 full)")
+    return p.parse_args(argv)
+
+
+def ensure_bench_packages(log=print) -> None:
+    """Install tools/bench/requirements.txt into this interpreter's venv once (stamped by hash).
+
+    numpy is constrained to the product's pin, so the benchmark never changes what the product runs on.
+    """
+    stamp = Path(sys.prefix) / ".volray-bench-requirements"
+    want = hashlib.sha256(REQUIREMENTS.read_bytes()).hexdigest()
+    if stamp.exists() and stamp.read_text().strip() == want:
+        return
+    log("volray bench: installing benchmark-only packages (tools/bench/requirements.txt) ...")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check", "-r",
+                    str(REQUIREMENTS), "-c", str(ROOT / "requirements.txt")], check=True)
+    stamp.write_text(want)
+
+
+def machine_info() -> dict:
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    quick = args.quick
+    width = height = args.size or (128 if quick else 512)
+    runs = args.runs or (3 if quick else 5)
+    warmup = 1
+    stride = 1 if (quick or width <= 256) else 2
+    out = Path(args.out).resolve()
+    (out / "cache").mkdir(parents=True, exist_ok=True)
+    (out / "peers").mkdir(parents=True, exist_ok=True)
+    log_file = open(out / "bench.log", "w", encoding="utf-8")
+
+    def log(msg):
+        print(msg, flush=True)
+        log_file.write(msg + "\n")
+        log_file.flush()
+
+    wall = time.perf_counter()
+    ensure_bench_packages(log)
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from . import methods, report
+    from .references import reference_image
+    from .scenes import SCENES, make_scene
+
+    names = [s for s in (args.scenes.split(",") if args.scenes else SCENES) if s]
+    peer_names = [] if args.peers == "none" else [p for p in args.peers.split(",") if p]
+    peer_scenes = [s for s in (args.peer_scenes.split(",") if args.peer_scenes else
+                               (["ct"] if quick else ["ct", "smoke"])) if s in names]
+    scenes = {n: make_scene(n, quick) for n in names}
+
+    # 1. References (CPU, float64, cached), before any GPU work so timings are not disturbed.
+    refs = {}
+    for n, scene in scenes.items():
+        refs[n] = reference_image(scene, quick, width, height, stride, out / "cache", log=log)
+        log(f"reference {n}: {refs[n][1].get('seconds', 0):.1f} s{' (cached)' if refs[n][1]['cached'] else ''}, "
+            f"max change {refs[n][1]['max_change']:.2e}")
+
+    # 2. VolRay on the GPU (Blender's gpu module inside a render engine's GPU context).
+    import bpy
+
+    sys.path.insert(0, str(ROOT / "tests" / "blender"))
+    from gpu_harness import run_on_gpu
+
+    from tools.volray_dev import registered_extension
+
+    registered_extension()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    gl = run_on_gpu(lambda: __import__("gpu").platform.renderer_get())
+    machine = machine_info()
+    machine.update({"gl_renderer": gl, "blender": bpy.app.version_string})
+    machine["summary"] = f"{machine['cpu']} ({machine['cores']} cores), OpenGL {gl}, Blender {bpy.app.version_string}"
+    records = []
+    scene_info = {}
+    for n, scene in scenes.items():
+        ref, ref_info = refs[n]
+        log(f"VolRay: scene {n} ({scene.title})")
+        records += run_on_gpu(lambda: methods.run_scene(scene, ref, methods.methods_for(scene, quick), width, height,
+                                                        runs, warmup, stride, log))
+        closed = None
+        if scene.exact is not None:
+            from addon.camera import pixel_rays
+
+            from .scenes import scene_camera
+
+            o, d = pixel_rays(*scene_camera(scene, width, height), width, height)
+            closed = float(np.abs(scene.exact(o[::stride, ::stride], d[::stride, ::stride]) - ref).max())
+        scene_info[n] = {"title": scene.title, "notes": scene.notes, "shape_zyx": list(scene.array.shape),
+                         "dtype": str(scene.array.dtype), "voxel_size": scene.voxel_size,
+                         "ref_length": scene.ref_length, "reference": ref_info,
+                         "reference_vs_closed_form": closed}
+
+    # 3. Peers, each in its own process (isolated crashes, own timing and memory).
+    peers = {}
+    for peer in peer_names:
+        peers[peer] = {"summary": "", "notes": []}
+        for n in peer_scenes:
+            log(f"peer {peer}: scene {n}")
+            recs, info = run_peer(peer, n, quick, width, height, runs, out / "peers", log)
+            ref, _ = refs[n]
+            from addon.metrics import image_error
+
+            for r in recs:
+                img = r.pop("image_path", None)
+                if img and Path(img).exists():
+                    image = np.load(img)
+                    r["error"] = image_error(image[::stride, ::stride], ref)
+                    e = r["error"]
+                    log(f"  {peer:7s} {n:6s} {json.dumps(r['settings'])[:60]:60s} {r['time']['median'] * 1e3:9.1f} ms "
+                        f"max {e['max_abs']:.2e} rmse {e['rmse']:.2e}")
+            records += recs
+            peers[peer]["summary"] = info.get("summary", peers[peer]["summary"])
+            peers[peer]["notes"] += [f"[{n}] {x}" for x in info.get("notes", [])]
+            if info.get("failure"):
+                peers[peer].setdefault("failures", []).append({"scene": n, "reason": info["failure"]})
+                peers[peer]["notes"].append(f"[{n}] FAILED: {info['failure']}")
+
+    config = {"quick": quick, "width": width, "height": height, "runs": runs, "warmup": warmup,
+              "error_stride": stride, "steps_voxels": list(methods.STEPS),
+              "default_early_termination": methods.DEFAULT_ET, "peer_scenes": peer_scenes, "peers": peer_names}
+    results = {"schema_version": report.SCHEMA_VERSION, "generated": time.strftime("%Y-%m-%dT%H:%M:%S"),
+               "machine": machine, "config": config, "scenes": scene_info, "records": records, "peers": peers}
+    results["slopes"] = slopes(records)
+    results["headline"] = report.headline(results)
+    results["fetch_share"] = report.fetch_share_rows(results)
+    results["wall_seconds"] = time.perf_counter() - wall
+    from . import plots
+
+    plot_paths = plots.make_plots(results, out)
+    report.write_json(results, out / "results.json")
+    report.write_markdown(results, out / "report.md", plot_paths)
+    log(f"volray bench: wrote {out / 'results.json'} and {out / 'report.md'} in {results['wall_seconds']:.0f} s")
+    for row in results["headline"]:
+        for key, d in row["speedups"].items():
+            key = d["target"] if key == "peer_best" else key
+            log(f"  {row['scene']:6s} vs {row['peer']:6s} @ {key}: VolRay {d['volray_seconds']} s, "
+                f"peer {d['peer_seconds']} s, speed-up {d['speedup']}")
+    log_file.close()
+    return 0
+
+
+def slopes(records) -> list:
+    from .report import fit_slope
+
+    out = []
+    keys = sorted({(r["scene"], r["method"]) for r in records
+                   if r["renderer"] == "volray" and r["error"] and r["method"] != "fetch_only"})
+    for scene, method in keys:
+        pts = [(r["step_voxels"], r["error"]["max_abs"]) for r in records
+               if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method and r["error"]]
+        if len(pts) < 3:
+            continue
+        s, c = fit_slope([p[0] for p in pts], [p[1] for p in pts], floor=1e-6)
+        rmse_pts = [(r["step_voxels"], r["error"]["rmse"]) for r in records
+                    if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method and r["error"]]
+        s_rmse, _ = fit_slope([p[0] for p in rmse_pts], [p[1] for p in rmse_pts], floor=1e-7)
+        out.append({"scene": scene, "method": method, "slope": s, "intercept": c, "slope_rmse": s_rmse,
+                    "points": len(pts)})
+    return out
+
+
+def run_peer(peer, scene, quick, width, height, runs, folder, log):
+    """Run one peer in a subprocess; returns (records, info). A crash becomes a recorded failure."""
+    module = {"cycles": "tools.bench.peers.cycles", "eevee": "tools.bench.peers.eevee",
+              "vtk": "tools.bench.peers.vtk_peer"}[peer]
+    result = folder / f"{peer}_{scene}.json"
+    result.unlink(missing_ok=True)
+    cmd = [sys.executable, "-m", module, "--scene", scene, "--size", str(width), "--runs", str(runs),
+           "--out", str(folder)] + (["--quick"] if quick else [])
+    start = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800 if not quick else 600)
+        tail = (proc.stdout + proc.stderr)[-3000:]
+        (folder / f"{peer}_{scene}.log").write_text(proc.stdout + "\n--- stderr ---\n" + proc.stderr)
+    except subprocess.TimeoutExpired:
+        return [], {"failure": f"timed out after {time.perf_counter() - start:.0f} s", "notes": []}
+    if not result.exists():
+        return [], {"failure": f"the peer process exited with {proc.returncode} and wrote no result; "
+                               f"last output: {tail[-600:]}", "notes": []}
+    data = json.loads(result.read_text())
+    log(f"  {peer}: {len(data['records'])} settings in {time.perf_counter() - start:.0f} s")
+    return data["records"], data["info"]
