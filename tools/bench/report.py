@@ -301,3 +301,39 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
         if key in plots:
             lines += [f"![{key}]({plots[key]})", ""]
     Path(path).write_text("\n".join(lines), encoding="utf-8")
+
+
+README_START = "<!-- bench-headline:start"
+README_END = "<!-- bench-headline:end -->"
+
+
+def readme_headline_lines(results: dict) -> list:
+    """The README's headline table: per scene and peer, VolRay's time at the peer's best max error."""
+    lines = ["| scene | peer | peer's best max error | peer time | VolRay time at that error | VolRay speed-up |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for row in headline(results):
+        best = row["speedups"]["peer_best"]
+
+        def seconds(x):
+            return "-" if x is None else f"{x:.3g} s"
+
+        speedup = f"{best['speedup']:.3g}x" if best.get("speedup") else "-"
+        lines.append(f"| {row['scene']} | {row['peer']} | {_fmt(best['target'])} | {seconds(best['peer_seconds'])} | "
+                     f"{seconds(best['volray_seconds'])} | {speedup} |")
+    return lines
+
+
+def update_readme(results: dict, readme: Path, plot_dir: Path, docs_dir: Path) -> None:
+    """Rewrite the README's headline table between its markers and copy the CT Pareto plot to docs/."""
+    import shutil
+
+    text = readme.read_text(encoding="utf-8")
+    start, end = text.find(README_START), text.find(README_END)
+    if start < 0 or end < start:
+        raise ValueError(f"{readme}: the bench-headline markers are missing; nothing was changed")
+    first_line_end = text.index("\n", start) + 1
+    body = "\n".join(readme_headline_lines(results)) + "\n"
+    readme.write_text(text[:first_line_end] + body + text[end:], encoding="utf-8")
+    plot = plot_dir / "pareto_ct.png"
+    if plot.exists():
+        shutil.copyfile(plot, docs_dir / "pareto_ct.png")

@@ -26,6 +26,8 @@ def parse_args(argv):
     p.add_argument("--peer-scenes", default="", help="scenes the peers render (default: ct, plus smoke in the full run)")
     p.add_argument("--size", type=int, default=0, help="image width and height (default 128 quick, 512 full)")
     p.add_argument("--runs", type=int, default=0, help="timed runs per setting (default 3 quick, 5 full)")
+    p.add_argument("--update-readme", action="store_true",
+                   help="rewrite README.md's headline table from this run and copy the CT Pareto plot to docs/")
     return p.parse_args(argv)
 
 
@@ -169,6 +171,9 @@ def main(argv=None) -> int:
     plot_paths = plots.make_plots(results, out)
     report.write_json(results, out / "results.json")
     report.write_markdown(results, out / "report.md", plot_paths)
+    if args.update_readme:
+        report.update_readme(results, ROOT / "README.md", out, ROOT / "docs")
+        log(f"volray bench: rewrote the headline table in {ROOT / 'README.md'}")
     log(f"volray bench: wrote {out / 'results.json'} and {out / 'report.md'} in {results['wall_seconds']:.0f} s")
     for row in results["headline"]:
         for key, d in row["speedups"].items():
