@@ -41,8 +41,19 @@ def ensure_bench_packages(log=print) -> None:
     if stamp.exists() and stamp.read_text().strip() == want:
         return
     log("volray bench: installing benchmark-only packages (tools/bench/requirements.txt) ...")
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check", "-r",
-                    str(REQUIREMENTS), "-c", str(ROOT / "requirements.txt")], check=True)
+    import tempfile
+
+    import numpy
+
+    # pip constraints cannot carry extras (requirements.txt has dask[distributed]), so the pin that
+    # matters, numpy's, is written to a constraints file of its own.
+    with tempfile.NamedTemporaryFile("w", suffix=".txt", delete=False) as constraints:
+        constraints.write(f"numpy=={numpy.__version__}\n")
+    try:
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check", "-r",
+                        str(REQUIREMENTS), "-c", constraints.name], check=True)
+    finally:
+        Path(constraints.name).unlink(missing_ok=True)
     stamp.write_text(want)
 
 
