@@ -312,3 +312,16 @@ def _read_compressed(path: Path, f, compression: str, array: np.ndarray, skip: i
             f"{path}: expected {description} bytes after a {skip}-byte header, decompressed data has {total} bytes; "
             "check the dimensions, the voxel type and the header size"
         )
+
+
+def decode_header_line(raw_line: bytes) -> str:
+    """A header line as text: UTF-8 (how tools write non-ASCII file names, 'crâne 1.raw'), else latin-1, which maps
+    every byte to a character, so odd bytes in a comment never stop the parse.
+
+    >>> decode_header_line("data file: crâne 1.raw".encode()), decode_header_line(b"# \\xff")
+    ('data file: crâne 1.raw', '# ÿ')
+    """
+    try:
+        return raw_line.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw_line.decode("latin-1")

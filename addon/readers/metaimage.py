@@ -27,6 +27,7 @@ import numpy as np
 
 from ..volume import index_to_object_matrix
 from ._binary import numpy_dtype, open_for_reading, read_block
+from ._binary import decode_header_line as _decode_line
 from ._paths import check_data_file, resolve_data_file
 from .errors import VolumeReadError
 from .loaded import LoadedVolume
@@ -100,19 +101,6 @@ def parse_mhd_header(path) -> tuple[dict[str, tuple[int, str, str]], int]:
             if key == "elementdatafile":
                 return tags, f.tell()
     raise VolumeReadError(f"{path}: no 'ElementDataFile' tag; a MetaImage header must end with one")
-
-
-def _decode_line(raw_line: bytes) -> str:
-    """A header line as text: UTF-8 (how tools write non-ASCII file names, 'crâne 1.raw'), else latin-1, which maps
-    every byte to a character, so odd bytes in a comment never stop the parse.
-
-    >>> _decode_line("data file: crâne 1.raw".encode()), _decode_line(b"# \\xff")
-    ('data file: crâne 1.raw', '# ÿ')
-    """
-    try:
-        return raw_line.decode("utf-8")
-    except UnicodeDecodeError:
-        return raw_line.decode("latin-1")
 
 
 def _error(path, tags, key: str, problem: str) -> VolumeReadError:
