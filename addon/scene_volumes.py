@@ -78,7 +78,8 @@ def object_tf(obj, volume, key=None):
     if not text:
         return _default_tf(volume, key)
     try:
-        return transfer_function.from_json(text)
+        # Parsed once per distinct text, not at every redraw (the TF object memoises its hash too).
+        return gpu_cache.cached("tf_json", text, lambda: transfer_function.from_json(text))
     except ValueError as exc:
         raise SceneVolumeError(f"{obj.name}: its VolRay transfer function is invalid ({exc}); "
                                "reset it from a preset") from exc

@@ -199,3 +199,14 @@ def test_overlay_only_in_solid_and_material_preview(volray):
     assert overlay_wanted(space("SOLID")) and overlay_wanted(space("MATERIAL"))
     assert not overlay_wanted(space("RENDERED")) and not overlay_wanted(space("WIREFRAME"))
     assert not overlay_wanted(None) and not overlay_wanted(SimpleNamespace(type="IMAGE_EDITOR"))
+
+
+def test_unchanged_scene_rebuilds_nothing(volray, tmp_path):
+    """A second render of an unchanged scene parses, bakes and uploads nothing again."""
+    from volray.addon import gpu_cache
+
+    scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
+    render_to_exr(scene, tmp_path / "a.exr")
+    before = dict(gpu_cache.build_counts)
+    render_to_exr(scene, tmp_path / "b.exr")
+    assert gpu_cache.build_counts == before
