@@ -6,7 +6,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["NdcRayBasis", "ndc_ray_basis", "unproject"]
+__all__ = ["NdcRayBasis", "as_matrix", "ndc_ray_basis", "unproject"]
+
+
+def as_matrix(m) -> np.ndarray:
+    """float64 numpy copy of a 4x4 matrix given as rows (``mathutils.Matrix``, lists, arrays).
+
+    >>> as_matrix([[1, 0], [0, 2]]).tolist()
+    [[1.0, 0.0], [0.0, 2.0]]
+    """
+    return np.array([list(row) for row in m], dtype=np.float64)
 
 
 def unproject(view_projection_inverse: np.ndarray, ndc_xyz) -> np.ndarray:

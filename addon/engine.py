@@ -12,6 +12,7 @@ import bpy
 import numpy as np
 
 from . import gpu_renderer, scene_volumes
+from .camera_rays import as_matrix
 
 #: Statistics and error of the last final render in this process (read by the demo, CLI and tests):
 #: ``bpy.ops.render.render()`` returns FINISHED even when an engine reports an error.
@@ -28,10 +29,6 @@ SEED_PROPERTY = "volray_jitter_seed_offset"
 SAMPLES_PASS = "VolRay Samples"
 
 
-def _matrix(m) -> np.ndarray:
-    return np.array([list(row) for row in m], dtype=np.float64)
-
-
 def render_size(scene) -> tuple:
     r = scene.render
     return (max(1, int(r.resolution_x * r.resolution_percentage / 100)),
@@ -41,8 +38,8 @@ def render_size(scene) -> tuple:
 def camera_matrices(depsgraph, camera, width: int, height: int):
     """Blender view and projection matrices of a camera object for a render size."""
     r = depsgraph.scene.render
-    view = _matrix(camera.matrix_world.inverted())
-    projection = _matrix(camera.calc_matrix_camera(depsgraph, x=width, y=height,
+    view = as_matrix(camera.matrix_world.inverted())
+    projection = as_matrix(camera.calc_matrix_camera(depsgraph, x=width, y=height,
                                                    scale_x=r.pixel_aspect_x, scale_y=r.pixel_aspect_y))
     return view, projection
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import gpu_cache
+from .camera_rays import as_matrix
 from .gpu_params import MarchSettings
 from .gpu_renderer import DrawItem
 
@@ -27,10 +28,6 @@ class VolumeSetup:
     world_voxel: float
 
 
-def _matrix(m) -> np.ndarray:
-    return np.array([list(row) for row in m], dtype=np.float64)
-
-
 def world_voxel_length(matrix_world: np.ndarray, index_to_object: np.ndarray) -> float:
     """Smallest world length of one voxel step along an index axis (any rotation, scale)."""
     axes = matrix_world[:3, :3] @ index_to_object[:3, :3]
@@ -43,7 +40,7 @@ def volray_objects(depsgraph):
         obj = instance.object
         settings = getattr(obj, "volray", None)
         if settings is not None and settings.is_volume:
-            yield obj, _matrix(instance.matrix_world)
+            yield obj, as_matrix(instance.matrix_world)
 
 
 def _default_tf(volume, key=None):

@@ -10,17 +10,14 @@ import bpy
 import numpy as np
 
 from . import scene_volumes
+from .camera_rays import as_matrix
 
 _overlay_handle = None
 
 
-def _matrix(m) -> np.ndarray:
-    return np.array([list(row) for row in m], dtype=np.float64)
-
-
 def viewport_matrices(context):
     rv3d = context.region_data
-    return _matrix(rv3d.view_matrix), _matrix(rv3d.window_matrix)
+    return as_matrix(rv3d.view_matrix), as_matrix(rv3d.window_matrix)
 
 
 def _draw_linear_image(engine, scene, color: np.ndarray):
