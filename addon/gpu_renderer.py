@@ -326,16 +326,19 @@ PREINTEGRATION_SIZE = 256
 MACRO_CELL = 8
 
 
-def bake_tables(tf, voxel_size: float, step_world: float, features=(), preint_size: int = PREINTEGRATION_SIZE):
-    """CPU tables a variant needs: the LUT always, the pre-integration table when asked for."""
+def preintegration_table(tf, voxel_size: float, step_world: float, size: int = PREINTEGRATION_SIZE):
+    """The pre-integration table of a TF for one step, over the LUT's domain."""
     from .preintegration import build_preintegration_table
 
+    small = tf.bake(size=size, voxel_size=voxel_size)
+    return build_preintegration_table(small.table[:, :3].astype(np.float64), small.table[:, 3].astype(np.float64),
+                                      step_world, lo=small.domain[0], hi=small.domain[1])
+
+
+def bake_tables(tf, voxel_size: float, step_world: float, features=(), preint_size: int = PREINTEGRATION_SIZE):
+    """CPU tables a variant needs: the LUT always, the pre-integration table when asked for."""
     lut = tf.bake(voxel_size=voxel_size)
-    table = None
-    if "preintegrated" in features:
-        small = tf.bake(size=preint_size, voxel_size=voxel_size)
-        table = build_preintegration_table(small.table[:, :3].astype(np.float64), small.table[:, 3].astype(np.float64),
-                                           step_world, lo=small.domain[0], hi=small.domain[1])
+    table = preintegration_table(tf, voxel_size, step_world, preint_size) if "preintegrated" in features else None
     return lut, table
 
 
@@ -344,70 +347,138 @@ def camera_index_position(view, projection, texture_to_world, shape_zyx) -> np.n
 
     Orthographic rays are parallel: their 'eye' is far behind the camera along its axis.
     """
+    from .volume import texture_to_index_matrix
+
     camera_to_world = np.linalg.inv(np.asarray(view, np.float64))
     eye = camera_to_world[:3, 3]
     if abs(np.asarray(projection, np.float64)[3, 3] - 1.0) < 1e-12:  # orthographic
         eye = eye + camera_to_world[:3, 2] * 1e9
-    world_to_index = _index_to_texture(shape_zyx) @ np.linalg.inv(np.asarray(texture_to_world, np.float64))
+    world_to_index = texture_to_index_matrix(shape_zyx) @ np.linalg.inv(np.asarray(texture_to_world, np.float64))
     return (world_to_index @ np.append(eye, 1.0))[:3]
 
 
-def make_bricked_items(array, texture_to_world, tf, view, projection, *, step_world: float, voxel_size: float,
-                       step_voxels: float,
-                       features=(), max_texture_size: int, brick_budget_bytes=None, lazy=False):
-    """Composite-mode draw items for a volume split into bricks (addon/bricking.py), uncached.
+class Uncached:
+    """Builds every resource anew (tests, benchmarks). Scene drawing passes the ``gpu_cache``
+    module instead, which has the same three functions and keeps what it built."""
 
-    Bricks share one LUT and tables; with ``lazy`` each brick is uploaded just before it is
-    drawn and dropped after, so only one brick is on the GPU at a time.
+    @staticmethod
+    def cached(_kind, _key, factory):
+        return factory()
+
+    @staticmethod
+    def gpu_volume(_key, array):
+        return upload_volume(array)
+
+    @staticmethod
+    def gpu_lut(_key, bake):
+        lut = bake()
+        return upload_lut(lut.table, lut.domain)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What one volume may use on the GPU: the largest texture edge and the bytes resident at once.
+    ``stream`` forces bricks to be uploaded one at a time even within the budget (tests)."""
+
+    max_texture_size: int = 1 << 30
+    budget_bytes: int | None = None
+    stream: bool = False
+
+
+def prepare_items(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
+                  features=(), isovalue=0.0, data_key=None, view=None, projection=None, limits: Limits = Limits(),
+                  resources=Uncached, warnings=None, name="volume") -> list:
+    """Draw items for one volume: its tables for the variant, then its voxels as one texture,
+    as bricks (composite) or downsampled (other modes, with a warning appended to ``warnings``).
+
+    ``resources`` builds (and, for scene drawing, caches by ``data_key`` and TF content) every
+    part; the same code serves F12, the viewport, tests and benchmarks.
     """
-    from .bricking import brick_order_keys, brick_overlap, plan_bricks
+    from .skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
+
+    features = tuple(features)
+    tf_key = (tf.content_hash(), voxel_size)
+    lut = resources.cached("lut", tf_key, lambda: tf.bake(voxel_size=voxel_size))
+    item = DrawItem(None, resources.gpu_lut(tf_key, lambda: lut), np.asarray(texture_to_world, np.float64), mode,
+                    features, isovalue=isovalue, macro_cell=MACRO_CELL, volume_size=array.shape[::-1])
+    if "preintegrated" in features:
+        size = PREINTEGRATION_SIZE
+        item.preintegration = resources.cached(
+            "preintegration", (tf_key, step_world, size),
+            lambda: upload_preintegration(preintegration_table(tf, voxel_size, step_world, size)))
+    if "gradient_opacity" in features:
+        factors, item.gradient_max = resources.cached("gradient_table", tf_key, lambda: bake_gradient_table(tf))
+        item.gradient_table = resources.cached("gradient_gpu", tf_key, lambda: upload_gradient_table(factors))
+    if "skipping" in features:
+        cell = MACRO_CELL
+        grid = resources.cached("macro_grid", (data_key, cell), lambda: build_macro_grid(array, cell))
+        occ = resources.cached("occupancy", (data_key, tf_key, cell), lambda: occupancy(grid, lut.table[:, 3],
+                                                                                       lut.domain))
+        item.occupancy = resources.cached("occupancy_gpu", (data_key, tf_key, cell), lambda: upload_occupancy(occ))
+        item.occupied_bounds = occupied_bounds(occ, cell, array.shape)
+        if "proxy_start" in features:
+            item.proxy_triangles = resources.cached("proxy_faces", (data_key, tf_key, cell),
+                                                    lambda: proxy_faces(occ, cell, array.shape))
+    return _place_volume(array, item, data_key, step_world / voxel_size, view, projection, limits, resources,
+                         warnings, name)
+
+
+def _place_volume(array, item, data_key, step_voxels, view, projection, limits: Limits, resources, warnings,
+                  name) -> list:
+    """Put the voxels on the GPU as one texture, as bricks (composite), or downsampled (other modes)."""
+    from .bricking import brick_order_keys, brick_overlap, downsample_factor, downsample_mean, plan_bricks
     from .storage import plan_storage
 
-    base = make_draw_item(array[:1, :1, :1], texture_to_world, tf, step_world=step_world, voxel_size=voxel_size,
-                          features=tuple(f for f in features if f != "skipping"))
+    limit, budget = limits.max_texture_size, limits.budget_bytes
+    nbytes = array.size * plan_storage(array.dtype).bytes_per_voxel
+    fits_budget = budget is None or nbytes <= budget
+    if max(array.shape) <= limit and fits_budget:
+        item.volume = resources.gpu_volume(data_key, array)
+        return [item]
+    if item.mode != "composite":
+        f = downsample_factor(array.shape, plan_storage(np.float32).bytes_per_voxel, limit, budget)
+        if warnings is not None:
+            budget_text = "no" if budget is None else f"{budget / (1 << 20):g} MiB"
+            warnings.append(f"{name}: {array.shape[::-1]} voxels exceed the texture limit ({limit}) or the GPU "
+                            f"budget ({budget_text}); {item.mode} mode draws it downsampled by {f} (composite mode "
+                            f"draws it at full resolution in bricks)")
+        small = resources.cached("downsampled", (data_key, f), lambda: downsample_mean(array, f))
+        item.volume = resources.gpu_volume((data_key, "downsampled", f), small)
+        return [item]
     overlap = brick_overlap(step_voxels)
-    bricks = plan_bricks(array.shape, plan_storage(array.dtype).bytes_per_voxel, max_texture_size,
-                         brick_budget_bytes, overlap)
-    keys = brick_order_keys(bricks, camera_index_position(view, projection, texture_to_world, array.shape))
+    resident = fits_budget and not limits.stream
+    bricks = plan_bricks(array.shape, plan_storage(array.dtype).bytes_per_voxel, limit,
+                         None if fits_budget else budget, overlap)
+    view = np.eye(4) if view is None else view
+    projection = np.eye(4) if projection is None else projection
+    keys = brick_order_keys(bricks, camera_index_position(view, projection, item.texture_to_world, array.shape))
+    distance = camera_distance(item, view)
     items = []
-    for brick, key in zip(bricks, keys):
+    for n, (brick, key) in enumerate(zip(bricks, keys)):
+        part = replace(item, features=tuple(sorted(set(item.features) | {"bricked"})),
+                       brick_map=brick.texture_map(array.shape), brick_box=brick.owned_texture_box(array.shape),
+                       sort_key=(distance, key))
         block = array[brick.slices()]
-        item = replace(base, features=tuple(sorted(set(base.features) | {"bricked"})),
-                       volume_size=array.shape[::-1], brick_map=brick.texture_map(array.shape),
-                       brick_box=brick.owned_texture_box(array.shape), sort_key=(0.0, key))
-        if lazy:
-            item.volume, item.upload = None, (lambda b=block: upload_volume(np.ascontiguousarray(b)))
-        else:
-            item.volume = upload_volume(np.ascontiguousarray(block))
-        items.append(item)
+        if resident:
+            part.volume = resources.gpu_volume((data_key, "brick", limit, overlap, n), np.ascontiguousarray(block))
+        else:  # over the budget: uploaded just before it is drawn, dropped after
+            part.volume, part.upload = None, (lambda b=block: upload_volume(np.ascontiguousarray(b)))
+        items.append(part)
     return items
 
 
-def _index_to_texture(shape_zyx) -> np.ndarray:
-    """4x4 map from texture coordinates to voxel index coordinates (texel centres at i + 0.5)."""
-    from .volume import texture_to_index_matrix
-
-    return texture_to_index_matrix(shape_zyx)
-
-
 def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
-                   features=(), isovalue=0.0, macro_cell=MACRO_CELL):
-    """Upload everything one volume needs for a variant (uncached; scene drawing caches each part)."""
-    from .skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
-
-    lut, table = bake_tables(tf, voxel_size, step_world, features)
-    item = DrawItem(upload_volume(array), upload_lut(lut.table, lut.domain), np.asarray(texture_to_world, np.float64),
-                    mode=mode, features=tuple(features), isovalue=isovalue, macro_cell=macro_cell)
-    if table is not None:
-        item.preintegration = upload_preintegration(table)
-    if "gradient_opacity" in features:
-        factors, item.gradient_max = bake_gradient_table(tf)
-        item.gradient_table = upload_gradient_table(factors)
-    if "skipping" in features:
-        grid = build_macro_grid(array, macro_cell)
-        occ = occupancy(grid, lut.table[:, 3], lut.domain)
-        item.occupancy = upload_occupancy(occ)
-        item.occupied_bounds = occupied_bounds(occ, macro_cell, array.shape)
-        if "proxy_start" in features:
-            item.proxy_triangles = proxy_faces(occ, macro_cell, array.shape)
+                   features=(), isovalue=0.0):
+    """One uncached draw item with the volume in a single texture (tests and benchmarks)."""
+    (item,) = prepare_items(array, texture_to_world, tf, step_world=step_world, voxel_size=voxel_size, mode=mode,
+                            features=features, isovalue=isovalue)
     return item
+
+
+def make_bricked_items(array, texture_to_world, tf, view, projection, *, step_world: float, voxel_size: float,
+                       features=(), max_texture_size: int, brick_budget_bytes=None, lazy=False):
+    """Uncached composite items for a volume split into bricks (addon/bricking.py); with ``lazy``
+    each brick is uploaded just before it is drawn and dropped after."""
+    return prepare_items(array, texture_to_world, tf, step_world=step_world, voxel_size=voxel_size,
+                         features=features, view=view, projection=projection,
+                         limits=Limits(max_texture_size, brick_budget_bytes, stream=lazy))

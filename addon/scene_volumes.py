@@ -7,14 +7,13 @@ model and the GPU cache.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import gpu_cache
 from .camera_rays import as_matrix
 from .gpu_params import MarchSettings
-from .gpu_renderer import DrawItem
 
 
 class SceneVolumeError(RuntimeError):
@@ -154,89 +153,17 @@ def object_features(obj_settings, render_settings, tf=None) -> tuple:
 last_warnings: list = []
 
 
-def _place_volume(sv: _SceneVolume, item: DrawItem, render_settings, step_voxels: float, view, projection) -> list:
-    """Put the voxels on the GPU as one texture, as bricks (composite), or downsampled (other modes)."""
+def _draw_items(sv: _SceneVolume, render_settings, step_world: float, view, projection) -> list:
     from . import gpu_renderer
-    from .bricking import brick_order_keys, brick_overlap, downsample_factor, downsample_mean, plan_bricks
-    from .storage import plan_storage
-
-    array = sv.volume.array
-    limit = render_settings.max_texture_size
-    budget = render_settings.gpu_memory_mb * (1 << 20)
-    nbytes = array.size * plan_storage(array.dtype).bytes_per_voxel
-    if max(array.shape) <= limit and nbytes <= budget:
-        item.volume = gpu_cache.gpu_volume(sv.key, array)
-        return [item]
-    if item.mode != "composite":
-        f = downsample_factor(array.shape, plan_storage(np.float32).bytes_per_voxel, limit, budget)
-        last_warnings.append(f"{sv.obj.name}: {array.shape[::-1]} voxels exceed the texture limit ({limit}) or the "
-                             f"GPU budget ({render_settings.gpu_memory_mb} MiB); {item.mode} mode draws it "
-                             f"downsampled by {f} (composite mode draws it at full resolution in bricks)")
-        small = gpu_cache.cached("downsampled", (sv.key, f), lambda: downsample_mean(array, f))
-        item.volume = gpu_cache.gpu_volume((sv.key, "downsampled", f), small)
-        return [item]
-    overlap = brick_overlap(step_voxels)
-    resident = nbytes <= budget
-    bricks = plan_bricks(array.shape, plan_storage(array.dtype).bytes_per_voxel, limit,
-                         None if resident else budget, overlap)
-    keys = brick_order_keys(bricks, gpu_renderer.camera_index_position(view, projection, item.texture_to_world,
-                                                                       array.shape))
-    distance = gpu_renderer.camera_distance(item, view)
-    items = []
-    for n, (brick, key) in enumerate(zip(bricks, keys)):
-        part = replace(item, features=tuple(sorted(set(item.features) | {"bricked"})), volume_size=array.shape[::-1],
-                       brick_map=brick.texture_map(array.shape), brick_box=brick.owned_texture_box(array.shape),
-                       sort_key=(distance, key))
-        block = array[brick.slices()]
-        if resident:
-            part.volume = gpu_cache.gpu_volume((sv.key, "brick", limit, overlap, n), np.ascontiguousarray(block))
-        else:
-            part.volume, part.upload = None, (lambda b=block: gpu_renderer.upload_volume(np.ascontiguousarray(b)))
-        items.append(part)
-    return items
-
-
-def _draw_items(sv: _SceneVolume, render_settings, step_world: float, step_voxels: float, view, projection) -> list:
-    from . import gpu_renderer
-    from .preintegration import build_preintegration_table
-    from .skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
 
     settings = sv.obj.volray
     tf = object_tf(sv.obj, sv.volume, sv.key)
-    tf_key = (tf.content_hash(), sv.world_voxel)
-    lut = gpu_cache.cached("lut", tf_key, lambda: tf.bake(voxel_size=sv.world_voxel))
-    features = object_features(settings, render_settings, tf)
-    item = DrawItem(None, gpu_cache.gpu_lut(tf_key, lambda: lut),
-                    sv.matrix_world @ sv.volume.texture_to_object, settings.mode, features,
-                    isovalue=settings.isovalue, macro_cell=gpu_renderer.MACRO_CELL,
-                    volume_size=sv.volume.array.shape[::-1])
-    if "preintegrated" in features:
-        size = gpu_renderer.PREINTEGRATION_SIZE
-
-        def preint():
-            small = tf.bake(size=size, voxel_size=sv.world_voxel)
-            table = build_preintegration_table(small.table[:, :3].astype(np.float64),
-                                               small.table[:, 3].astype(np.float64), step_world,
-                                               lo=small.domain[0], hi=small.domain[1])
-            return gpu_renderer.upload_preintegration(table)
-
-        item.preintegration = gpu_cache.cached("preintegration", (tf_key, step_world, size), preint)
-    if "gradient_opacity" in features:
-        factors, item.gradient_max = gpu_cache.cached("gradient_table", tf_key,
-                                                      lambda: gpu_renderer.bake_gradient_table(tf))
-        item.gradient_table = gpu_cache.cached("gradient_gpu", tf_key,
-                                               lambda: gpu_renderer.upload_gradient_table(factors))
-    if "skipping" in features:
-        cell = gpu_renderer.MACRO_CELL
-        grid = gpu_cache.cached("macro_grid", (sv.key, cell), lambda: build_macro_grid(sv.volume.array, cell))
-        occ = gpu_cache.cached("occupancy", (sv.key, tf_key, cell), lambda: occupancy(grid, lut.table[:, 3], lut.domain))
-        item.occupancy = gpu_cache.cached("occupancy_gpu", (sv.key, tf_key, cell),
-                                          lambda: gpu_renderer.upload_occupancy(occ))
-        item.occupied_bounds = occupied_bounds(occ, cell, sv.volume.array.shape)
-        if "proxy_start" in features:
-            item.proxy_triangles = gpu_cache.cached("proxy_faces", (sv.key, tf_key, cell),
-                                                    lambda: proxy_faces(occ, cell, sv.volume.array.shape))
-    return _place_volume(sv, item, render_settings, step_voxels, view, projection)
+    limits = gpu_renderer.Limits(render_settings.max_texture_size, render_settings.gpu_memory_mb * (1 << 20))
+    return gpu_renderer.prepare_items(
+        sv.volume.array, sv.matrix_world @ sv.volume.texture_to_object, tf, step_world=step_world,
+        voxel_size=sv.world_voxel, mode=settings.mode, features=object_features(settings, render_settings, tf),
+        isovalue=settings.isovalue, data_key=sv.key, view=view, projection=projection, limits=limits,
+        resources=gpu_cache, warnings=last_warnings, name=sv.obj.name)
 
 
 def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None):
@@ -256,7 +183,7 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
     projection = np.eye(4) if projection is None else projection
     items = []
     for sv in volumes:
-        items += _draw_items(sv, render_settings, step_world, step_world / sv.world_voxel, view, projection)
+        items += _draw_items(sv, render_settings, step_world, view, projection)
     gpu_cache.end_draw()
     return items, step_world
 

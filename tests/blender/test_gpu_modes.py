@@ -266,8 +266,7 @@ def bricked_render(array, t2w, tf, view, proj, *, limit, step_voxels=0.5, featur
 
     def job():
         items = gpu_renderer.make_bricked_items(array, t2w, tf, view, proj, step_world=step, voxel_size=voxel,
-                                                step_voxels=step_voxels, features=features, max_texture_size=limit,
-                                                lazy=lazy)
+                                                features=features, max_texture_size=limit, lazy=lazy)
         frame = gpu_renderer.render_frame(items, view, proj, W, H, MarchSettings(step, early_termination=1.0, **march))
         return frame, len(items)
 

@@ -5,7 +5,6 @@ import doctest
 import pytest
 
 from addon import sequences
-from addon.readers.sequence import Sequence
 
 
 def test_doctests():

@@ -65,7 +65,6 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
     from volray.addon import gpu_renderer
     from volray.addon.gpu_params import MarchSettings
     from volray.addon.metrics import image_error
-    from volray.addon.transfer_function import Lut
 
     from .pow_variant import pow_lut_table, render_pow_frame
 
