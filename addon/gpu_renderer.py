@@ -187,13 +187,18 @@ class FrameResult:
 _FULLSCREEN_TRIANGLE = ((-1.0, -1.0), (3.0, -1.0), (-1.0, 3.0))
 
 
-def _draw_one(item: DrawItem, view, projection, width, height, march: MarchSettings):
+def draw_item(item: DrawItem, view, projection, width, height, march: MarchSettings, shader=None):
+    """Ray-cast one item into fresh RGBA32F targets; returns (rgba, aux) read back, row 0 at the bottom.
+
+    ``shader`` defaults to the item's variant; a benchmark may pass its own program that uses
+    the same resources (tools/bench/pow_variant.py).
+    """
     import gpu
     from gpu_extras.batch import batch_for_shader
 
     from ..gpu_shaders import get_shader
 
-    shader = get_shader(item.mode, item.features)
+    shader = shader or get_shader(item.mode, item.features)
     if "preintegrated" in item.features and item.preintegration is None:
         raise ValueError("the 'preintegrated' feature needs a pre-integration table on the draw item")
     if "skipping" in item.features and item.occupancy is None:
@@ -308,7 +313,7 @@ def render_frame(items, view, projection, width: int, height: int, march: MarchS
         lazy = item.volume is None and item.upload is not None
         if lazy:  # over the GPU memory budget: one brick resident at a time
             item = replace(item, volume=item.upload())
-        rgba, aux = _draw_one(item, view, projection, width, height, march)
+        rgba, aux = draw_item(item, view, projection, width, height, march)
         if lazy:
             item.volume = None
         color += (1.0 - color[..., 3:4]) * rgba
@@ -397,7 +402,9 @@ def prepare_items(array, texture_to_world, tf, *, step_world: float, voxel_size:
     from .skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
 
     features = tuple(features)
-    tf_key = (tf.content_hash(), voxel_size)
+    # Anything with bake() is a TF here (benchmarks bake tables of their own); only cached drawing
+    # needs the content hash, so a TF without one is keyed by identity.
+    tf_key = (tf.content_hash() if hasattr(tf, "content_hash") else id(tf), voxel_size)
     lut = resources.cached("lut", tf_key, lambda: tf.bake(voxel_size=voxel_size))
     item = DrawItem(None, resources.gpu_lut(tf_key, lambda: lut), np.asarray(texture_to_world, np.float64), mode,
                     features, isovalue=isovalue, macro_cell=MACRO_CELL, volume_size=array.shape[::-1])

@@ -12,7 +12,6 @@ Needs a GPU context.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -66,33 +65,11 @@ def get_pow_shader(ref_length_world: float):
 
 def render_pow_frame(item, ref_length_world, view, projection, width, height, march):
     """``gpu_renderer.render_frame`` for one item with the pow variant: a ``FrameResult``."""
-    import gpu
-    from gpu_extras.batch import batch_for_shader
-    from volray.addon.gpu_params import pack_params
-    from volray.addon.gpu_renderer import FrameResult, buffer_to_array
+    from volray.addon.gpu_renderer import FrameResult, draw_item
 
     shader, compile_seconds = get_pow_shader(ref_length_world)
     start = time.perf_counter()
-    march = replace(march, isovalue=0.0)
-    params = pack_params(view, projection, width, height, item.texture_to_world,
-                         (item.volume.scale, item.volume.offset), item.lut.domain, item.lut.size, march)
-    ubo = gpu.types.GPUUniformBuf(bytes(params))
-    color = gpu.types.GPUTexture((width, height), format="RGBA32F")
-    aux = gpu.types.GPUTexture((width, height), format="RGBA32F")
-    framebuffer = gpu.types.GPUFrameBuffer(color_slots=(color, aux))
-    batch = batch_for_shader(shader, "TRIS", {"pos": ((-1.0, -1.0), (3.0, -1.0), (-1.0, 3.0))})
-    with framebuffer.bind():
-        framebuffer.clear(color=(0.0, 0.0, 0.0, 0.0))
-        gpu.state.viewport_set(0, 0, width, height)
-        gpu.state.blend_set("NONE")
-        gpu.state.depth_test_set("NONE")
-        shader.bind()
-        shader.uniform_block("params", ubo)
-        shader.uniform_sampler("volume_tx", item.volume.texture)
-        shader.uniform_sampler("lut_tx", item.lut.texture)
-        batch.draw(shader)
-        rgba = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT"), (height, width, 4))
-        aux_px = buffer_to_array(framebuffer.read_color(0, 0, width, height, 4, 1, "FLOAT"), (height, width, 4))
+    rgba, aux_px = draw_item(item, view, projection, width, height, march, shader=shader)
     seconds = time.perf_counter() - start
     return FrameResult(rgba, aux_px[..., 0], aux_px[..., 1], int(np.count_nonzero(aux_px[..., 2] > 0.5)), seconds,
                        {"compile_seconds": compile_seconds})
