@@ -12,7 +12,7 @@ import bpy
 import numpy as np
 
 from . import gpu_renderer, scene_volumes
-from .camera_rays import as_matrix
+from .camera import as_matrix
 
 #: Statistics and error of the last final render in this process (read by the demo, CLI and tests):
 #: ``bpy.ops.render.render()`` returns FINISHED even when an engine reports an error.

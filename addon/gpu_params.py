@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera_rays import ndc_ray_basis
+from .camera import ndc_ray_basis
 
 __all__ = ["VolrayParams", "MarchSettings", "pack_params"]
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import gpu_cache
-from .camera_rays import as_matrix
+from .camera import as_matrix
 from .gpu_params import MarchSettings
 
 

@@ -10,7 +10,7 @@ import bpy
 import numpy as np
 
 from . import scene_volumes
-from .camera_rays import as_matrix
+from .camera import as_matrix
 
 _overlay_handle = None
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from addon.camera_rays import ndc_ray_basis, unproject
+from addon.camera import ndc_ray_basis, unproject
 from addon.gpu_params import MarchSettings, VolrayParams, pack_params
 
 GLSL = Path(__file__).resolve().parents[2] / "gpu_shaders" / "volray_params.glsl"
