@@ -2,6 +2,21 @@
  * Segments are cut at span.x + (k + jitter) * dt (docs/CONVENTIONS.md). Variants:
  * VOLRAY_PREINTEGRATED (table over front/back values), VOLRAY_SKIPPING, VOLRAY_SHADING. */
 
+/* Move the march ahead to the segment that starts at boundary k_front, if that is ahead. The
+ * callers guarantee the segments passed over contribute nothing (another brick's, or empty). */
+void jump_to_boundary(Ray ray, int k_front, float span_start, float dt, float jitter, inout int k,
+                      inout float seg_front, inout float value_front)
+{
+  if (k_front < k) {
+    return;
+  }
+  k = k_front + 1;
+  seg_front = span_start + (float(k_front) + jitter) * dt;
+#ifdef VOLRAY_PREINTEGRATED
+  value_front = sample_volume(ray_point(ray, seg_front));
+#endif
+}
+
 March march(Ray ray, vec2 span, float jitter)
 {
   float dt = params.march.x;
@@ -9,8 +24,9 @@ March march(Ray ray, vec2 span, float jitter)
   March m = march_init();
   int k = (jitter > 0.0) ? 0 : 1; /* index of the current segment's back boundary */
   float seg_front = span.x;
+  float value_front = 0.0; /* the segment's front value, kept only when pre-integrating */
 #ifdef VOLRAY_PREINTEGRATED
-  float value_front = sample_volume(ray_point(ray, seg_front));
+  value_front = sample_volume(ray_point(ray, seg_front));
 #endif
   int iterations = 0;
   float t_end = span.y;
@@ -25,13 +41,9 @@ March march(Ray ray, vec2 span, float jitter)
   }
   t_end = min(span.y, owned.y);
   if (owned.x > span.x) {
-    int k_first = first_boundary_at_or_after(owned.x, span.x, dt, jitter);
-    seg_front = span.x + (float(k_first) + jitter) * dt;
-    k = k_first + 1;
+    jump_to_boundary(ray, first_boundary_at_or_after(owned.x, span.x, dt, jitter), span.x, dt, jitter, k,
+                     seg_front, value_front);
   }
-#  ifdef VOLRAY_PREINTEGRATED
-  value_front = sample_volume(ray_point(ray, seg_front));
-#  endif
 #endif
 #ifdef VOLRAY_SKIPPING
   float occupied_until = -1.0; /* the current occupied macro cell ends here */
@@ -51,14 +63,8 @@ March march(Ray ray, vec2 span, float jitter)
     t_visible = max(t_visible, proxy_start_t(ray, dt));
   }
 #  endif
-  int k_visible = boundary_before(t_visible, span.x, dt, jitter);
-  if (k_visible >= k) {
-    k = k_visible + 1;
-    seg_front = span.x + (float(k_visible) + jitter) * dt;
-#  ifdef VOLRAY_PREINTEGRATED
-    value_front = sample_volume(ray_point(ray, seg_front));
-#  endif
-  }
+  jump_to_boundary(ray, boundary_before(t_visible, span.x, dt, jitter), span.x, dt, jitter, k, seg_front,
+                   value_front);
 #endif
   while (seg_front < t_end) {
     if (iterations >= max_iterations) {
@@ -70,13 +76,10 @@ March march(Ray ray, vec2 span, float jitter)
     if (seg_front >= occupied_until) {
       float cell_exit;
       if (macro_cell_empty(ray, seg_front, cell_exit)) {
-        int k_front = boundary_before(cell_exit, span.x, dt, jitter);
-        if (k_front >= k) {
-          k = k_front + 1;
-          seg_front = span.x + (float(k_front) + jitter) * dt;
-#  ifdef VOLRAY_PREINTEGRATED
-          value_front = sample_volume(ray_point(ray, seg_front));
-#  endif
+        int k_before = k;
+        jump_to_boundary(ray, boundary_before(cell_exit, span.x, dt, jitter), span.x, dt, jitter, k, seg_front,
+                         value_front);
+        if (k != k_before) {
           continue;
         }
       }
