@@ -41,6 +41,8 @@ def scene(volray, tmp_path):
     scn.render.engine = "VOLRAY"
     scn.render.resolution_x = scn.render.resolution_y = SIZE
     scn.render.resolution_percentage = 100
+    # Blender writes date, time and render time into EXR metadata: off, so equal pixels give equal files.
+    scn.render.use_stamp_date = scn.render.use_stamp_time = scn.render.use_stamp_render_time = False
     scn.render.image_settings.file_format = "OPEN_EXR"
     scn.render.image_settings.color_depth = "32"
     scn.render.film_transparent = True
