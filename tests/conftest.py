@@ -1,12 +1,18 @@
-"""Make the repository root importable so tests can ``import addon.<module>``.
+"""Import the repository as the ``volray`` package, the one name every module has in the tests.
 
-The root's own ``__init__.py`` (the Blender extension entry point) is not imported by this:
-``addon`` is found as a top-level package on ``sys.path``.
+Inside Blender the extension is ``bl_ext.<repo>.volray``; here the checkout (whatever its folder
+is called) is loaded under ``volray`` without registering anything, so ``volray.addon.core`` works
+in a plain Python without bpy. ``tests/support`` holds helpers shared by several tiers.
 """
 
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+for path in (ROOT, ROOT / "tests" / "support"):
+    if str(path) not in sys.path:
+        sys.path.insert(0, str(path))
+
+from tools.volray_dev import load_extension  # noqa: E402
+
+load_extension()

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from addon import batch
+from volray.addon import batch
 
 
 class FrameAbandoned(RuntimeError):
@@ -80,7 +80,7 @@ class BatchJob:
         """The file frame ``frame`` shows (sequences hold the first / last file outside their range)."""
         if self.sequence is None:
             return self.volume
-        from addon.readers.sequence import Sequence, frame_path
+        from volray.addon.io.sequence import Sequence, frame_path
 
         s = self.sequence
         seq = Sequence(Path(s["folder"]), s["prefix"], s["suffix"], s["padding"], tuple(s["frames"]))
@@ -97,9 +97,9 @@ class BatchJob:
 
 
 def _read_options(args, path: Path) -> dict:
-    from addon.readers import raw
-    from addon.readers.dispatch import volume_format
-    from addon.readers.errors import VolumeReadError
+    from volray.addon.io import raw
+    from volray.addon.io.formats import volume_format
+    from volray.addon.io.errors import VolumeReadError
 
     try:
         kind = volume_format(path)
@@ -138,8 +138,8 @@ def _expose_openvdb():
 
 def _find_volume(spec: str):
     """``(first file, sequence dict or None)``: a pattern (#, %0Nd) or a numbered member of >1 files is a series."""
-    from addon.readers.errors import VolumeReadError
-    from addon.readers.sequence import find_sequence
+    from volray.addon.io.errors import VolumeReadError
+    from volray.addon.io.sequence import find_sequence
 
     path = Path(spec).expanduser().absolute()
     is_pattern = "#" in path.name or "%" in path.name
@@ -165,8 +165,8 @@ def _find_volume(spec: str):
 
 
 def _load_tf(args, volume):
-    from addon import transfer_function as tfm
-    from addon import windowing
+    from volray.addon.core import transfer_function as tfm
+    from volray.addon.core import windowing
 
     spec = args.tf
     if spec is None:
@@ -220,8 +220,8 @@ def _scene_defaults(blend: str) -> dict:
 
 def plan_job(args) -> BatchJob:
     """Check the inputs and resolve every default; raises ``InputError`` (exit 1) or ``BatchUsageError`` (exit 2)."""
-    from addon.readers.dispatch import read_volume
-    from addon.readers.errors import VolumeReadError
+    from volray.addon.io.formats import read_volume
+    from volray.addon.io.errors import VolumeReadError
 
     first, sequence = _find_volume(args.volume)
     options = _read_options(args, first)
@@ -230,7 +230,7 @@ def plan_job(args) -> BatchJob:
     except (VolumeReadError, OSError) as exc:
         raise InputError(f"cannot read {first}: {exc}") from None
     tf = _load_tf(args, volume)
-    from addon import transfer_function as tfm
+    from volray.addon.core import transfer_function as tfm
 
     scene_defaults = _scene_defaults(args.camera_from) if args.camera_from else None
     if args.frames is not None:
@@ -279,7 +279,7 @@ class FrameRenderer:
         from tools.volray_dev import registered_extension
 
         registered_extension()
-        from volray.addon import engine, objects
+        from volray.addon.blender import engine, objects
 
         if self.job.read_options.get("grid") is not None or self.job.volume.lower().endswith(".vdb"):
             _expose_openvdb()
@@ -383,7 +383,7 @@ class FrameRenderer:
         return record
 
     def _render_gpu(self, bpy, record):
-        from volray.addon import engine
+        from volray.addon.blender import engine
 
         bpy.ops.render.render(write_still=False)
         if engine.last_render_error:
@@ -401,14 +401,16 @@ class FrameRenderer:
         return passes, meta
 
     def _render_reference(self, bpy, record, path):
-        from volray.addon import engine, gpu_cache, reference, scene_volumes, transfer_function
-        from volray.addon.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
+        from volray.addon.blender import engine, scene_volumes
+        from volray.addon.render import resource_cache
+        from volray.addon.core import reference, transfer_function
+        from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
 
         setup_start = time.perf_counter()
         depsgraph = bpy.context.evaluated_depsgraph_get()
         width, height = self.job.width, self.job.height
         view, projection = engine.camera_matrices(depsgraph, self.scene.camera, width, height)
-        _key, volume = gpu_cache.data_cache().get(path, self.job.read_options)
+        _key, volume = resource_cache.data_cache().get(path, self.job.read_options)
         matrix_world = np.array([list(r) for r in self.obj.matrix_world], dtype=np.float64)
         texture_to_world = matrix_world @ volume.texture_to_object
         voxel = scene_volumes.world_voxel_length(matrix_world, volume.index_to_object)
@@ -477,9 +479,9 @@ def _release_volume(path: str, options: dict):
         return
     import os
 
-    from volray.addon import gpu_cache
+    from volray.addon.render import resource_cache
 
-    gpu_cache.release_volume(os.path.abspath(path))
+    resource_cache.release_volume(os.path.abspath(path))
 
 
 def frame_error_message(exc: BaseException) -> str:

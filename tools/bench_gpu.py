@@ -37,7 +37,7 @@ def sparse_volume(n: int) -> np.ndarray:
 
 
 def tf_for(kind: str):
-    from volray.addon.transfer_function import TransferFunction
+    from volray.addon.core.transfer_function import TransferFunction
 
     if kind == "sparse":
         return TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (0.05, 0.0), (1.0, 0.5)),
@@ -50,8 +50,8 @@ def measure(array, tf, mode, features, size, runs, step_voxels=0.5, early_termin
     from gpu_harness import run_on_gpu
     from scenes import camera
 
-    from volray.addon import gpu_renderer
-    from volray.addon.gpu_params import MarchSettings
+    from volray.addon.render import renderer
+    from volray.addon.render.params import MarchSettings
 
     n = array.shape[2]
     t2w = np.eye(4)
@@ -61,12 +61,12 @@ def measure(array, tf, mode, features, size, runs, step_voxels=0.5, early_termin
 
     def job():
         t0 = time.perf_counter()
-        item = gpu_renderer.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel, mode=mode,
+        item = renderer.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel, mode=mode,
                                            features=features, isovalue=0.6)
         setup = time.perf_counter() - t0
         march = MarchSettings(step, early_termination=early_termination)
-        first = gpu_renderer.render_frame([item], view, proj, size, size, march)
-        frames = [gpu_renderer.render_frame([item], view, proj, size, size, march) for _ in range(runs)]
+        first = renderer.render_frame([item], view, proj, size, size, march)
+        frames = [renderer.render_frame([item], view, proj, size, size, march) for _ in range(runs)]
         return setup, first, frames
 
     setup, first, frames = run_on_gpu(job)

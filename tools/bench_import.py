@@ -80,7 +80,7 @@ def _method(name: str, path: Path):
     import numpy as np
 
     sys.path.insert(0, str(ROOT))
-    from addon.readers import raw, vdb
+    from volray.addon.io import raw, vdb
 
     key = path.name.split(".")[0].removesuffix("_be")
     (nx, ny, nz), dtype = SHAPES[key]
@@ -132,14 +132,15 @@ def _operator_method(path: Path, shape_xyz, dtype, touch: bool):
 
     registered_extension()
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    from volray.addon import gpu_cache, scene_volumes
+    from volray.addon.render import resource_cache
+    from volray.addon.blender import scene_volumes
 
     def run():
         for obj in list(bpy.data.objects):  # the previous repetition's object and mesh
             mesh = obj.data
             bpy.data.objects.remove(obj)
             bpy.data.meshes.remove(mesh)
-        gpu_cache.free_all()  # a cold data cache: the file is read again
+        resource_cache.free_all()  # a cold data cache: the file is read again
         result = bpy.ops.volray.import_raw(filepath=str(path), shape=shape_xyz, dtype={"uint8": "u8"}.get(dtype, "u16"))
         assert result == {"FINISHED"}, result
         if touch:  # what the first draw does with the memory map: every page resident

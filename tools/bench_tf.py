@@ -34,8 +34,8 @@ def main(argv=None):
     from tools.volray_dev import registered_extension
 
     registered_extension()
-    from volray.addon import engine, objects, tf_nodes
-    from volray.addon.preintegration import build_preintegration_table
+    from volray.addon.blender import engine, objects, tf_tree as tf_nodes
+    from volray.addon.core.preintegration import build_preintegration_table
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     folder = Path(tempfile.mkdtemp())
@@ -56,7 +56,7 @@ def main(argv=None):
     def job():
         import gpu
 
-        from volray.addon.gpu_renderer import upload_lut
+        from volray.addon.render.renderer import upload_lut
 
         for run in range(args.runs):
             t0 = time.perf_counter()

@@ -25,7 +25,7 @@ def parse_args(argv):
 
 
 def load_tf(spec: str):
-    from volray.addon import transfer_function
+    from volray.addon.core import transfer_function
 
     if spec in transfer_function.PRESETS:
         return transfer_function.preset(spec)
@@ -33,7 +33,8 @@ def load_tf(spec: str):
 
 
 def build_scene(bpy, volray, sample: Path, size: int, tf):
-    from volray.addon import objects, transfer_function
+    from volray.addon.blender import objects
+    from volray.addon.core import transfer_function
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
     from tools.volray_dev import registered_extension
 
     volray = registered_extension()
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)

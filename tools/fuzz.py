@@ -32,10 +32,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from addon import batch, tf_import
-from addon import transfer_function as tfm
-from addon.readers import metaimage, nrrd, raw
-from addon.readers.errors import VolumeReadError
+from volray.addon import batch
+from volray.addon.io import paraview_slicer
+from volray.addon.core import transfer_function as tfm
+from volray.addon.io import metaimage, nrrd, raw
+from volray.addon.io.errors import VolumeReadError
 
 # -- value strategies ------------------------------------------------------------------------------------------
 
@@ -365,8 +366,8 @@ def paraview_texts(draw):
     for _ in range(draw(st.sampled_from([1, 1, 1, 2, 0]))):
         entry = {"Name": draw(st.one_of(st.text(max_size=6), JSON_VALUES)) if draw(st.integers(0, 5)) == 0
                  else "map"}
-        entry["ColorSpace"] = draw(st.one_of(st.sampled_from(tf_import.PARAVIEW_COLOR_SPACES), JSON_VALUES)
-                                   if draw(st.integers(0, 5)) == 0 else st.sampled_from(tf_import.PARAVIEW_COLOR_SPACES))
+        entry["ColorSpace"] = draw(st.one_of(st.sampled_from(paraview_slicer.PARAVIEW_COLOR_SPACES), JSON_VALUES)
+                                   if draw(st.integers(0, 5)) == 0 else st.sampled_from(paraview_slicer.PARAVIEW_COLOR_SPACES))
         if draw(st.integers(0, 9)):
             entry["RGBPoints"] = draw(_mutated_numbers(draw(_points_row(draw(st.integers(1, 5)), 4))))
         if draw(st.booleans()):
@@ -389,7 +390,7 @@ def _bake_or_refuse(tf) -> np.ndarray:
 
 def check_paraview(text: str) -> bool:
     try:
-        imported = tf_import.parse_paraview_json(text)
+        imported = paraview_slicer.parse_paraview_json(text)
     except tfm.TransferFunctionError:
         return False
     lo, hi = imported.tf.domain
@@ -419,7 +420,7 @@ def vp_texts(draw):
 
 def check_vp(text: str) -> bool:
     try:
-        imported = tf_import.parse_slicer_vp(text)
+        imported = paraview_slicer.parse_slicer_vp(text)
     except tfm.TransferFunctionError:
         return False
     assert np.all(np.isfinite(_bake_or_refuse(imported.tf)))

@@ -77,7 +77,7 @@ atexit.register(_close_server)
 def render_frame_task(job_json: str, frame: int) -> dict:
     """Render one frame on this Dask worker (its frame server renders; bpy is imported once per worker)."""
     global _server
-    from addon import batch
+    from volray.addon import batch
 
     worker = f"{socket.gethostname()}:{os.getpid()}"
     with _lock:
@@ -97,7 +97,7 @@ def serve():
     """The frame server's loop: first line the job, then one frame per line, replies on the original stdout."""
     replies = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)  # Blender prints to stdout; keep the reply channel clean
-    from addon import batch
+    from volray.addon import batch
     from tools.batch_render import BatchJob, FrameRenderer, frame_error_message
 
     renderer = None

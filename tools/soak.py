@@ -94,13 +94,13 @@ def handler_counts() -> dict:
     lists = [getattr(bpy.app.handlers, name) for name in dir(bpy.app.handlers)
              if not name.startswith("_") and isinstance(getattr(bpy.app.handlers, name), list)]
     volray = sum(1 for handlers in lists for fn in handlers if getattr(fn, "__module__", "").startswith("volray"))
-    viewport = sys.modules.get("volray.addon.viewport")
+    viewport = sys.modules.get("volray.addon.blender.viewport")
     overlay = int(getattr(viewport, "_overlay_handle", None) is not None)
     return {"total": sum(len(h) for h in lists), "volray": volray, "overlay": overlay}
 
 
 def cache_stats() -> dict:
-    module = sys.modules.get("volray.addon.gpu_cache")
+    module = sys.modules.get("volray.addon.render.resource_cache")
     if module is None:
         return {"volumes": 0, "luts": 0, "tables": 0, "shaders": 0, "volume_bytes": 0, "data": 0}
     data = module._data_cache  # the CPU arrays (DataCache); read without creating it
@@ -142,7 +142,7 @@ def write_volume(folder: Path, name: str = "blob", seed: int = 0) -> Path:
 
 def tf_json(k: int) -> str:
     """The k-th of an unbounded family of TFs (a new content hash for every k)."""
-    from volray.addon import transfer_function as tfm
+    from volray.addon.core import transfer_function as tfm
 
     tf = tfm.TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (0.4, 0.0), (1.0, 0.5 + 0.001 * k)),
                               colormap=("viridis", "magma", "grayscale")[k % 3], ref_length=0.2, ref_unit="world")
@@ -152,7 +152,7 @@ def tf_json(k: int) -> str:
 def build_scene(folder: Path, size: int = 64):
     """Empty file with one VolRay object and a camera looking at it; returns the object."""
     from mathutils import Vector
-    from volray.addon import objects
+    from volray.addon.blender import objects
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
@@ -170,7 +170,7 @@ def build_scene(folder: Path, size: int = 64):
 
 def render() -> tuple[float, str]:
     """One frame through the engine; (seconds, error message or '')."""
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     start = time.perf_counter()
     try:
@@ -209,7 +209,7 @@ def render_frames(count: int, folder: Path, phase: str = "steady", tf_every: int
     and cycles the mode; a row is measured every ``measure_every`` frames (a measurement walks every Python object,
     about 0.2 s, far longer than a 64x64 frame) and after any frame that failed.
     """
-    from volray.addon import objects
+    from volray.addon.blender import objects
 
     registered_extension()
     obj = build_scene(folder)

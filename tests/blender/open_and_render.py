@@ -17,7 +17,7 @@ registered_extension()
 
 import bpy  # noqa: E402
 
-from volray.addon import engine  # noqa: E402
+from volray.addon.blender import engine  #noqa: E402
 
 blend, exr = sys.argv[1], sys.argv[2]
 bpy.ops.wm.open_mainfile(filepath=blend)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import bpy  # noqa: E402 (the tier conftest fails without it)
 
 CHAT = (0.9, 0.5, 0.25)
 ALPHA_REF = 0.3  # per L_ref = 1 world unit
@@ -28,7 +28,7 @@ def write_nrrd(folder, array, spacing):
 
 
 def uniform_tf_json():
-    from volray.addon import transfer_function as tfm
+    from volray.addon.core import transfer_function as tfm
 
     tf = tfm.TransferFunction(domain=(0.0, 2.0), opacity_points=((0.0, ALPHA_REF),),
                               color_points=((0.0, *CHAT),), ref_length=1.0, ref_unit="world")
@@ -46,7 +46,7 @@ def read_exr_rgba(path):
 def setup_scene(tmp_path, camera_location, camera_target, lens=35.0, ortho_scale=None):
     from mathutils import Vector
 
-    from volray.addon import objects
+    from volray.addon.blender import objects
 
     scene = bpy.context.scene
     path = write_nrrd(tmp_path, np.ones((5, 6, 7), np.float32), spacing=(0.3, 0.25, 0.4))
@@ -77,7 +77,7 @@ def setup_scene(tmp_path, camera_location, camera_target, lens=35.0, ortho_scale
 
 
 def render_to_exr(scene, path):
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
@@ -86,9 +86,9 @@ def render_to_exr(scene, path):
 
 
 def closed_form(scene, obj):
-    from volray.addon.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
-    from volray.addon.engine import camera_matrices
-    from volray.addon.gpu_cache import data_cache
+    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
+    from volray.addon.blender.engine import camera_matrices
+    from volray.addon.render.resource_cache import data_cache
 
     depsgraph = bpy.context.evaluated_depsgraph_get()
     view, projection = camera_matrices(depsgraph, scene.camera, W, H)
@@ -130,7 +130,7 @@ def test_engine_renders_closed_form_box(volray, tmp_path, where):
 
 
 def test_missing_camera_reports_error_and_writes_nothing(volray, tmp_path):
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     scene.camera = None
@@ -141,7 +141,7 @@ def test_missing_camera_reports_error_and_writes_nothing(volray, tmp_path):
 
 
 def test_missing_file_reports_clear_error_and_keeps_object(volray, tmp_path):
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     scene, obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     obj.volray.source_path = str(tmp_path / "gone.nhdr")
@@ -172,7 +172,7 @@ def test_viewport_drawing_function_gives_render_pixels(volray, tmp_path):
     camera's matrices it must give exactly the pixels F12 wrote (no viewport exists headless)."""
     from gpu_harness import run_on_gpu
 
-    from volray.addon.engine import camera_matrices, draw_scene
+    from volray.addon.blender.engine import camera_matrices, draw_scene
 
     scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     scene.volray.jitter = scene.volray.jitter_viewport = False
@@ -191,7 +191,7 @@ def test_viewport_drawing_function_gives_render_pixels(volray, tmp_path):
 def test_overlay_only_in_solid_and_material_preview(volray):
     from types import SimpleNamespace
 
-    from volray.addon.viewport import overlay_wanted
+    from volray.addon.blender.viewport import overlay_wanted
 
     def space(kind):
         return SimpleNamespace(type="VIEW_3D", shading=SimpleNamespace(type=kind))
@@ -203,10 +203,10 @@ def test_overlay_only_in_solid_and_material_preview(volray):
 
 def test_unchanged_scene_rebuilds_nothing(volray, tmp_path):
     """A second render of an unchanged scene parses, bakes and uploads nothing again."""
-    from volray.addon import gpu_cache
+    from volray.addon.render import resource_cache
 
     scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     render_to_exr(scene, tmp_path / "a.exr")
-    before = dict(gpu_cache.build_counts)
+    before = dict(resource_cache.build_counts)
     render_to_exr(scene, tmp_path / "b.exr")
-    assert gpu_cache.build_counts == before
+    assert resource_cache.build_counts == before

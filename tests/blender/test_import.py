@@ -18,10 +18,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import bpy  # noqa: E402 (the tier conftest fails without it)
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tests" / "core"))
 
 import reader_samples as rs  # noqa: E402
 
@@ -35,7 +34,7 @@ def counts():
 
 
 def ramp_tf_json(hi=4.0):
-    from volray.addon import transfer_function as tfm
+    from volray.addon.core import transfer_function as tfm
 
     tf = tfm.TransferFunction(domain=(0.0, hi), opacity_points=((0.0, 0.0), (1.0, 0.9)),
                               color_points=((0.0, 0.9, 0.6, 0.3),), ref_length=1.0, ref_unit="world")
@@ -66,7 +65,7 @@ def add_camera(target, distance=6.0):
 def render(path):
     from test_engine_render import read_exr_rgba
 
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     bpy.context.scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
@@ -76,7 +75,7 @@ def render(path):
 
 def box_world(obj):
     """World corners (min, max) of the texture box VolRay draws for an object."""
-    from volray.addon import scene_volumes
+    from volray.addon.blender import scene_volumes
 
     loaded = scene_volumes._load(obj, np.array(obj.matrix_world))
     t2w = np.array(obj.matrix_world) @ loaded.volume.texture_to_object
@@ -138,7 +137,7 @@ def test_raw_nhdr_mhd_and_vdb_give_same_world_box(volray, tmp_path):
 
 
 def test_side_panel_defaults_come_from_the_file_name(volray):
-    from volray.operators.import_ops import VOLRAY_OT_import_raw
+    from volray.operators.import_volume import VOLRAY_OT_import_raw
 
     op = SimpleNamespace(filepath="/d/head_256x128x64_int16_be_0.5x0.5x2.0.raw", hinted_path="", shape=(0, 0, 0),
                          dtype="AUTO", byte_order="AUTO", spacing=(0.0, 0.0, 0.0))
@@ -168,7 +167,7 @@ def test_file_handlers_and_menus_registered(volray):
 
 
 def test_python_function_with_options_and_nan_warning(volray, tmp_path):
-    from volray.addon.import_volume import VolumeImportWarning, import_volume
+    from volray.addon.blender.importer import VolumeImportWarning, import_volume
 
     array = rs.asymmetric(np.float32)
     array[0, 1, 2] = np.nan
@@ -201,8 +200,8 @@ def test_vdb_import_renders_with_object_transform(volray, tmp_path):
     """Volume object data is in the grid's world space: matrix_world @ index_to_object places the voxels."""
     from test_engine_render import assert_close
 
-    from volray.addon.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
-    from volray.addon.engine import camera_matrices
+    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
+    from volray.addon.blender.engine import camera_matrices
 
     path = write_vdb_ones(tmp_path / "cube.vdb", offset=(0.3, -0.2, 0.1))
     assert bpy.ops.volray.import_vdb(filepath=str(path)) == {"FINISHED"}
@@ -312,9 +311,9 @@ def test_save_reopen_in_new_process_renders_same_pixels(volray, tmp_path, kind):
 @pytest.fixture
 def counting_reader(monkeypatch):
     """Route the data cache through a reader that records every file it reads."""
-    from volray.addon import gpu_cache
-    from volray.addon.data_cache import DataCache
-    from volray.addon.readers.dispatch import read_volume
+    from volray.addon.render import resource_cache
+    from volray.addon.io.data_cache import DataCache
+    from volray.addon.io.formats import read_volume
 
     reads = []
 
@@ -322,7 +321,7 @@ def counting_reader(monkeypatch):
         reads.append(Path(path).name)
         return read_volume(path, **options)
 
-    monkeypatch.setattr(gpu_cache, "_data_cache", DataCache(counting))
+    monkeypatch.setattr(resource_cache, "_data_cache", DataCache(counting))
     return reads
 
 
@@ -530,7 +529,7 @@ def test_bad_input_cancels_and_leaves_nothing(volray, tmp_path, case):
 
 def test_bad_input_operator_returns_cancelled(volray, tmp_path):
     """The operator's own return value (bpy.ops turns the ERROR report into an exception and hides it)."""
-    from volray.operators.import_ops import VOLRAY_OT_import_raw
+    from volray.operators.import_volume import VOLRAY_OT_import_raw
 
     (tmp_path / "small_8x8x8_uint8.raw").write_bytes(b"\0" * 500)
     reports = []
@@ -547,8 +546,8 @@ def test_bad_input_operator_returns_cancelled(volray, tmp_path):
 
 
 def test_python_function_bad_input_raises_and_leaves_nothing(volray, tmp_path):
-    from volray.addon.import_volume import import_volume
-    from volray.addon.readers.errors import VolumeReadError
+    from volray.addon.blender.importer import import_volume
+    from volray.addon.io.errors import VolumeReadError
 
     (tmp_path / "v.raw").write_bytes(b"\0" * 64)
     good = write_vdb_ones(tmp_path / "good.vdb")

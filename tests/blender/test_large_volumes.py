@@ -7,7 +7,7 @@ import pytest
 
 from scenes import smooth_random_volume, smooth_tf
 
-bpy = pytest.importorskip("bpy")
+import bpy  # noqa: E402 (the tier conftest fails without it)
 
 
 def write_volume(folder, array):
@@ -21,7 +21,8 @@ def write_volume(folder, array):
 def scene_with_volume(tmp_path, mode="composite"):
     from mathutils import Vector
 
-    from volray.addon import objects, transfer_function as tfm
+    from volray.addon.blender import objects
+    from volray.addon.core import transfer_function as tfm
 
     scene = bpy.context.scene
     path = write_volume(tmp_path, smooth_random_volume())
@@ -40,7 +41,7 @@ def scene_with_volume(tmp_path, mode="composite"):
 
 
 def render(scene):
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     engine.capture_passes = True
     try:
@@ -64,16 +65,16 @@ def test_bricks_through_the_engine_equal_one_texture(volray, tmp_path):
 
 def test_over_budget_bricks_are_streamed(volray, tmp_path):
     """72 x 64 x 64 float32 voxels (1.2 MiB) with a 1 MiB budget: drawn brick by brick, none kept."""
-    from volray.addon import gpu_cache
+    from volray.addon.render import resource_cache
 
     scene, obj = scene_with_volume(tmp_path)
     obj.volray.source_path = str(write_volume(tmp_path, smooth_random_volume(shape=(64, 64, 72), seed=4)))
     whole, _ = render(scene)
-    gpu_cache.free_all()
+    resource_cache.free_all()
     scene.volray.gpu_memory_mb = 1
     streamed, stats = render(scene)
     assert stats["volumes"] >= 2
-    assert gpu_cache.stats()["volumes"] == 0, "streamed bricks must not stay on the GPU"
+    assert resource_cache.stats()["volumes"] == 0, "streamed bricks must not stay on the GPU"
     assert np.abs(streamed - whole).max() < 2e-5
 
 

@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import bpy  # noqa: E402 (the tier conftest fails without it)
 
 SIZE = 32
 N = 10
@@ -54,7 +54,7 @@ def setup_camera():
 
 def render_exr(path):
     import OpenEXR
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     bpy.context.scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)

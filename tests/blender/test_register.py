@@ -33,27 +33,27 @@ def test_many_cycles_free_gpu_caches(volray):
     for _ in range(5):
         unregister_extension()
         registered_extension()
-    from volray.addon import gpu_cache
+    from volray.addon.render import resource_cache
 
-    assert gpu_cache.stats()["volumes"] == 0 and gpu_cache.stats()["shaders"] == 0
+    assert resource_cache.stats()["volumes"] == 0 and resource_cache.stats()["shaders"] == 0
 
 
 def test_volume_cache_is_bounded_and_releases_by_path(volray, monkeypatch):
     """A time series must not keep one texture per frame: the cache is an LRU bounded by GPU bytes."""
     from types import SimpleNamespace
 
-    from volray.addon import gpu_cache, gpu_renderer
+    from volray.addon.render import resource_cache, renderer
 
-    gpu_cache.free_all()
-    monkeypatch.setattr(gpu_renderer, "upload_volume", lambda array: SimpleNamespace(gpu_bytes=array.nbytes))
-    monkeypatch.setattr(gpu_cache, "MAX_VOLUME_BYTES", 3000)
+    resource_cache.free_all()
+    monkeypatch.setattr(renderer, "upload_volume", lambda array: SimpleNamespace(gpu_bytes=array.nbytes))
+    monkeypatch.setattr(resource_cache, "MAX_VOLUME_BYTES", 3000)
     import numpy as np
 
     block = np.zeros(1000, np.uint8)
     for frame in range(10):
-        gpu_cache.gpu_volume((f"/data/smoke_{frame:04d}.vdb", 1000, 0, "{}"), block)
-    assert gpu_cache.stats()["volumes"] == 3
-    assert gpu_cache.release_volume("/data/smoke_0009.vdb") == 1
-    gpu_cache.gpu_volume((("/data/ct.nhdr", 1, 0, "{}"), "brick", 16, 3, 0), block)
-    assert gpu_cache.release_volume("/data/ct.nhdr") == 1
-    gpu_cache.free_all()
+        resource_cache.gpu_volume((f"/data/smoke_{frame:04d}.vdb", 1000, 0, "{}"), block)
+    assert resource_cache.stats()["volumes"] == 3
+    assert resource_cache.release_volume("/data/smoke_0009.vdb") == 1
+    resource_cache.gpu_volume((("/data/ct.nhdr", 1, 0, "{}"), "brick", 16, 3, 0), block)
+    assert resource_cache.release_volume("/data/ct.nhdr") == 1
+    resource_cache.free_all()

@@ -12,7 +12,7 @@ import hashlib
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import bpy  # noqa: E402 (the tier conftest fails without it)
 
 SIZE = 32
 
@@ -20,8 +20,8 @@ SIZE = 32
 @pytest.fixture
 def scene(volray, tmp_path):
     from mathutils import Vector
-    from volray.addon import objects
-    from volray.addon import transfer_function as tfm
+    from volray.addon.blender import objects
+    from volray.addon.core import transfer_function as tfm
 
     n = 10
     data = np.linspace(0.0, 1.0, n**3, dtype="<f4").reshape(n, n, n)
@@ -74,7 +74,7 @@ def render_still(scene, path):
 
 def assert_fails_cleanly(scene, tmp_path, expected):
     """Render a good frame, then the failing one to the same file: error reported, nothing changed."""
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     good = tmp_path / "still.exr"
     before = snapshot(scene)
@@ -89,7 +89,7 @@ def assert_fails_cleanly(scene, tmp_path, expected):
 @pytest.fixture
 def earlier_frame(scene, tmp_path):
     """A frame rendered and written before the failure; its bytes and mtime must survive."""
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     path = tmp_path / "still.exr"
     render_still(scene, path)
@@ -98,7 +98,7 @@ def earlier_frame(scene, tmp_path):
 
 
 def render_works_again(scene, tmp_path):
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     render_still(scene, tmp_path / "after.exr")
     assert not engine.last_render_error and (tmp_path / "after.exr").is_file()
@@ -116,7 +116,7 @@ def test_shader_compile_error_is_reported(scene, tmp_path, earlier_frame, monkey
     gpu_shaders.free_shaders()
     monkeypatch.setattr(gpu_shaders, "glsl_source", broken)
     assert_fails_cleanly(scene, tmp_path, "rendering failed")
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     assert "shader" in engine.last_render_error[0].lower() or "compile" in engine.last_render_error[0].lower()
     assert file_digest(earlier_frame[0]) == earlier_frame[1]
@@ -126,28 +126,28 @@ def test_shader_compile_error_is_reported(scene, tmp_path, earlier_frame, monkey
 
 
 def test_out_of_memory_on_upload_is_reported(scene, tmp_path, earlier_frame, monkeypatch):
-    from volray.addon import gpu_cache, gpu_renderer
+    from volray.addon.render import resource_cache, renderer
 
     def no_memory(array):
         raise MemoryError(f"cannot allocate a {array.nbytes}-byte 3D texture")
 
-    gpu_cache.free_all()  # the earlier frame's texture would be reused
-    monkeypatch.setattr(gpu_renderer, "upload_volume", no_memory)
+    resource_cache.free_all()  # the earlier frame's texture would be reused
+    monkeypatch.setattr(renderer, "upload_volume", no_memory)
     assert_fails_cleanly(scene, tmp_path, "MemoryError: cannot allocate")
-    assert gpu_cache.stats()["volumes"] == 0  # no half-made entry is cached
+    assert resource_cache.stats()["volumes"] == 0  # no half-made entry is cached
     assert file_digest(earlier_frame[0]) == earlier_frame[1]
     monkeypatch.undo()
     render_works_again(scene, tmp_path)
 
 
 def test_missing_data_file_is_reported(scene, tmp_path, earlier_frame):
-    from volray.addon import gpu_cache
+    from volray.addon.render import resource_cache
 
-    gpu_cache.free_all()
+    resource_cache.free_all()
     data = tmp_path / "vol.raw"
     data.rename(tmp_path / "moved.raw")
     assert_fails_cleanly(scene, tmp_path, "vol.raw")
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     assert "does not exist" in engine.last_render_error[0] and "Vol" in engine.last_render_error[0]
     assert file_digest(earlier_frame[0]) == earlier_frame[1]
@@ -177,7 +177,7 @@ def test_invalid_tf_is_reported(scene, tmp_path, earlier_frame):
 
 
 def test_failed_frame_of_an_animation_keeps_the_earlier_frames(scene, tmp_path, monkeypatch):
-    from volray.addon import scene_volumes
+    from volray.addon.blender import scene_volumes
 
     scene.frame_start, scene.frame_end = 1, 3
     scene.render.filepath = str(tmp_path / "anim_")

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import bpy  # noqa: E402 (the tier conftest fails without it)
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -29,7 +29,7 @@ RAMP = np.linspace(0.0, 100.0, 6 * 7 * 8, dtype=np.float32).reshape(6, 7, 8)
 
 @pytest.fixture
 def vol(volray, tmp_path):
-    from volray.addon import objects
+    from volray.addon.blender import objects
 
     path = write_nrrd(tmp_path, RAMP)
     obj = objects.create_volume_object(bpy.context.scene.collection, "Vol", str(path), {})
@@ -48,7 +48,8 @@ def f32(x):
 
 
 def test_default_tree_is_the_data_window(vol, tree):
-    from volray.addon import tf_nodes, transfer_function, windowing
+    from volray.addon.blender import tf_tree as tf_nodes
+    from volray.addon.core import transfer_function, windowing
 
     lo, hi = windowing.data_range(RAMP, percentiles=(0.5, 99.5))
     tf = tf_nodes.tree_tf(tree)
@@ -59,8 +60,8 @@ def test_default_tree_is_the_data_window(vol, tree):
 
 
 def test_widgets_evaluate_to_the_direct_tf(tree):
-    from volray.addon import tf_nodes
-    from volray.addon.transfer_function import TransferFunction
+    from volray.addon.blender import tf_tree as tf_nodes
+    from volray.addon.core.transfer_function import TransferFunction
 
     win, cmap, op = tree.nodes["Window"], tree.nodes["Colour Map"], tree.nodes["Opacity"]
     win.lo, win.hi, win.gamma, win.invert = 10.0, 90.0, 2.0, True
@@ -90,7 +91,7 @@ def test_widgets_evaluate_to_the_direct_tf(tree):
 
 
 def test_parameters_change_the_tf_as_documented(tree):
-    from volray.addon import tf_nodes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     base = tf_nodes.tree_tf(tree)
     win = tree.nodes["Window"]
@@ -109,7 +110,7 @@ def test_parameters_change_the_tf_as_documented(tree):
 
 
 def test_gradient_node_sets_the_flag_only_when_connected(tree):
-    from volray.addon import tf_nodes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     grad = tree.nodes.new("VolRayTFGradientOpacityNode")
     grad.max_gradient = 50.0
@@ -121,7 +122,7 @@ def test_gradient_node_sets_the_flag_only_when_connected(tree):
 
 
 def test_errors_show_on_the_node_and_rendering_keeps_the_last_valid_tf(vol, tree):
-    from volray.addon import scene_volumes, tf_nodes
+    from volray.addon.blender import scene_volumes, tf_tree as tf_nodes
 
     good = tf_nodes.tree_tf(tree)
     cmap = tree.nodes["Colour Map"]
@@ -139,7 +140,7 @@ def test_errors_show_on_the_node_and_rendering_keeps_the_last_valid_tf(vol, tree
 
 
 def test_never_valid_tree_is_a_clear_render_error(vol):
-    from volray.addon import scene_volumes, tf_nodes
+    from volray.addon.blender import scene_volumes, tf_tree as tf_nodes
 
     empty = bpy.data.node_groups.new("Empty", tf_nodes.TREE_IDNAME)
     vol.volray.tf_tree = empty
@@ -148,7 +149,7 @@ def test_never_valid_tree_is_a_clear_render_error(vol):
 
 
 def test_tf_tree_pointer_offers_only_tf_trees(vol):
-    from volray.addon import properties, tf_nodes
+    from volray.addon.blender import properties, tf_tree as tf_nodes
 
     # The poll filters what the UI offers (Python assignment is not checked by Blender).
     shader = bpy.data.node_groups.new("Shader", "ShaderNodeTree")
@@ -157,7 +158,7 @@ def test_tf_tree_pointer_offers_only_tf_trees(vol):
 
 
 def test_cache_no_reevaluation_without_change(tree):
-    from volray.addon import tf_nodes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     tf_nodes.tree_tf(tree)
     before = dict(tf_nodes.stats)
@@ -188,7 +189,7 @@ def setup_camera(scene, size=(24, 20)):
 def render_exr(scene, path):
     import OpenEXR
 
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     settings = scene.render.image_settings
     settings.file_format, settings.color_mode, settings.color_depth = "OPEN_EXR", "RGBA", "32"
@@ -200,7 +201,8 @@ def render_exr(scene, path):
 
 
 def test_bake_runs_once_per_change_not_per_draw(tree, tmp_path, monkeypatch):
-    from volray.addon import engine, transfer_function
+    from volray.addon.blender import engine
+    from volray.addon.core import transfer_function
 
     bakes = []
     original = transfer_function.TransferFunction.bake
@@ -219,7 +221,7 @@ def test_bake_runs_once_per_change_not_per_draw(tree, tmp_path, monkeypatch):
 
 
 def test_keyframed_window_gives_two_different_frames(tree, tmp_path):
-    from volray.addon import tf_nodes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     scene = bpy.context.scene
     setup_camera(scene)
@@ -239,7 +241,7 @@ def test_keyframed_window_gives_two_different_frames(tree, tmp_path):
 
 
 def test_undo_restores_the_previous_tf(tree):
-    from volray.addon import tf_nodes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     window = bpy.context.window_manager.windows[0]
     before = tf_nodes.tree_tf(tree)
@@ -254,7 +256,8 @@ def test_undo_restores_the_previous_tf(tree):
 
 
 def test_saved_blend_reopens_with_the_same_tf_in_a_new_process(tree, tmp_path):
-    from volray.addon import tf_nodes, transfer_function
+    from volray.addon.blender import tf_tree as tf_nodes
+    from volray.addon.core import transfer_function
 
     tf_nodes.set_curve_points(tree.nodes["Opacity"].mapping, [(0.0, 0.0), (0.3, 0.7), (1.0, 0.2)])
     tree.nodes["Colour Map"].colormap = "CUSTOM"
@@ -267,7 +270,7 @@ def test_saved_blend_reopens_with_the_same_tf_in_a_new_process(tree, tmp_path):
             "from tools.volray_dev import registered_extension\n"
             "registered_extension()\n"
             f"bpy.ops.wm.open_mainfile(filepath={str(blend)!r})\n"
-            "from volray.addon import tf_nodes, transfer_function\n"
+            "from volray.addon.blender import tf_tree as tf_nodes\nfrom volray.addon.core import transfer_function\n"
             "print('TF=' + transfer_function.to_json(tf_nodes.tree_tf(bpy.data.objects['Vol'].volray.tf_tree), "
             "compact=True))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -277,7 +280,8 @@ def test_saved_blend_reopens_with_the_same_tf_in_a_new_process(tree, tmp_path):
 
 
 def test_json_round_trip_through_the_operators(tree, tmp_path):
-    from volray.addon import tf_nodes, transfer_function
+    from volray.addon.blender import tf_tree as tf_nodes
+    from volray.addon.core import transfer_function
 
     assert bpy.ops.volray.tf_apply_preset(preset="ct_bone") == {"FINISHED"}
     tf = tf_nodes.tree_tf(tree)
@@ -295,7 +299,8 @@ def test_json_round_trip_through_the_operators(tree, tmp_path):
 
 
 def test_presets_on_data_windows(tree):
-    from volray.addon import tf_nodes, windowing
+    from volray.addon.blender import tf_tree as tf_nodes
+    from volray.addon.core import windowing
 
     assert bpy.ops.volray.tf_apply_preset(preset="mri") == {"FINISHED"}
     lo, hi = windowing.data_range(RAMP, percentiles=(1.0, 99.0))
@@ -305,7 +310,7 @@ def test_presets_on_data_windows(tree):
 
 
 def test_paraview_and_slicer_imports_through_the_operators(tree, tmp_path):
-    from volray.addon import tf_nodes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     pv = tmp_path / "map.json"
     pv.write_text(json.dumps([{"Name": "m", "ColorSpace": "RGB", "RGBPoints": [10, 0, 0, 0, 60, 1, 1, 1],
@@ -402,25 +407,25 @@ def test_node_draw_buttons(tree):
 
 
 def test_panel_draw_and_histogram_picture_rebuilds_only_on_change(vol, tree):
-    from volray.addon import tf_nodes, tf_panel
+    from volray.addon.blender import tf_tree as tf_nodes, sidebar
 
     log = []
-    tf_panel.draw_tf_panel(Recorder(log), bpy.context)
+    sidebar.draw_tf_panel(Recorder(log), bpy.context)
     assert any(e[0] == "template_icon" for e in log)
-    built = tf_panel.stats["histogram_images"]
+    built = sidebar.stats["histogram_images"]
     evaluations = tf_nodes.stats["evaluations"]
     for _ in range(3):
-        tf_panel.draw_tf_panel(Recorder([]), bpy.context)
-    assert tf_panel.stats["histogram_images"] == built and tf_nodes.stats["evaluations"] == evaluations
+        sidebar.draw_tf_panel(Recorder([]), bpy.context)
+    assert sidebar.stats["histogram_images"] == built and tf_nodes.stats["evaluations"] == evaluations
     tree.nodes["Window"].hi = 30.0
-    tf_panel.draw_tf_panel(Recorder([]), bpy.context)
-    assert tf_panel.stats["histogram_images"] == built + 1
+    sidebar.draw_tf_panel(Recorder([]), bpy.context)
+    assert sidebar.stats["histogram_images"] == built + 1
     log = []
-    tf_panel.draw_render_panel(Recorder(log), bpy.context)
+    sidebar.draw_render_panel(Recorder(log), bpy.context)
     assert {e[1][1] for e in log if e[0] == "prop"} >= {"step_voxels", "early_termination", "max_steps", "mode"}
     vol.volray.tf_tree = None
     log = []
-    tf_panel.draw_tf_panel(Recorder(log), bpy.context)
+    sidebar.draw_tf_panel(Recorder(log), bpy.context)
     assert log[0][0] == "template_ID"
 
 

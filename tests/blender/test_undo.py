@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-bpy = pytest.importorskip("bpy")
+import bpy  # noqa: E402 (the tier conftest fails without it)
 
 SIZE = 40
 
@@ -48,7 +48,7 @@ def write_volume(folder, name="blob"):
 
 
 def tf_json(peak, colormap="viridis"):
-    from volray.addon import transfer_function as tfm
+    from volray.addon.core import transfer_function as tfm
 
     return tfm.to_json(tfm.TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (1.0, peak)),
                                             colormap=colormap, ref_length=0.2, ref_unit="world"))
@@ -71,7 +71,7 @@ def setup_camera():
 
 def render_array():
     """The engine's colour pass of one render ([H, W, 4], row 0 at the bottom)."""
-    from volray.addon import engine
+    from volray.addon.blender import engine
 
     engine.capture_passes = True
     try:
@@ -127,7 +127,7 @@ def test_undo_redo_an_import_restores_scene_and_image(volray, tmp_path):
 
 
 def test_undo_redo_tf_edits_restore_tf_and_image(volray, tmp_path):
-    from volray.addon import objects
+    from volray.addon.blender import objects
 
     setup_camera()
     obj = objects.create_volume_object(bpy.context.scene.collection, "Vol", str(write_volume(tmp_path)), {},
@@ -156,7 +156,7 @@ def test_undo_redo_tf_edits_restore_tf_and_image(volray, tmp_path):
 
 
 def test_undo_redo_a_tf_node_edit_restores_the_image(volray, tmp_path):
-    from volray.addon import objects, tf_nodes
+    from volray.addon.blender import objects, tf_tree as tf_nodes
 
     setup_camera()
     obj = objects.create_volume_object(bpy.context.scene.collection, "Vol", str(write_volume(tmp_path)), {})
@@ -180,7 +180,7 @@ def test_undo_redo_a_tf_node_edit_restores_the_image(volray, tmp_path):
 
 
 def test_undo_of_a_delete_brings_the_volume_back(volray, tmp_path):
-    from volray.addon import objects
+    from volray.addon.blender import objects
 
     setup_camera()
     obj = objects.create_volume_object(bpy.context.scene.collection, "Vol", str(write_volume(tmp_path)), {},

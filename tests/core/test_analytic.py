@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from addon import analytic
-from addon.analytic import camera_rays, ramp_scene, ramp_segment, sphere_scene, uniform_box_scene
-from addon.reference import render_rays_reference
+from volray.addon.core import analytic
+from volray.addon.core.analytic import camera_rays, ramp_scene, ramp_segment, sphere_scene, uniform_box_scene
+from volray.addon.core.reference import render_rays_reference
 
 
 def _gauss(f, a, b, n=200):

@@ -5,8 +5,8 @@ import doctest
 import numpy as np
 import pytest
 
-from addon import colormaps
-from addon.colormaps import COLORMAPS, colormap, linear_to_srgb, sample_colormap, srgb_to_linear
+from volray.addon.core import colormaps
+from volray.addon.core.colormaps import COLORMAPS, colormap, linear_to_srgb, sample_colormap, srgb_to_linear
 
 # Published 256-entry sRGB tables (matplotlib _cm_listed.py / _cm.py, CC0), entries k at k / 255.
 # Most of these indices are not control points, so they test the interpolation too.

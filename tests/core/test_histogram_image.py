@@ -5,9 +5,9 @@ import doctest
 import numpy as np
 import pytest
 
-from addon import histogram_image as hi
-from addon.transfer_function import TransferFunction
-from addon.windowing import histogram
+from volray.addon.core import histogram_image as hi
+from volray.addon.core.transfer_function import TransferFunction
+from volray.addon.core.windowing import histogram
 
 
 def test_doctests():

@@ -5,8 +5,8 @@ import doctest
 import numpy as np
 import pytest
 
-from addon import metrics
-from addon.metrics import DISPLAY_QUANTUM, image_error
+from volray.addon.core import metrics
+from volray.addon.core.metrics import DISPLAY_QUANTUM, image_error
 
 
 def test_doctests():

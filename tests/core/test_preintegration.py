@@ -5,8 +5,8 @@ import doctest
 import numpy as np
 import pytest
 
-from addon import preintegration
-from addon.preintegration import build_preintegration_table, preintegrated_lookup
+from volray.addon.core import preintegration
+from volray.addon.core.preintegration import build_preintegration_table, preintegrated_lookup
 
 N = 64
 NODES = np.linspace(0.0, 1.0, N)

@@ -1,7 +1,8 @@
-"""The pure core imports in a Python where bpy, gpu and mathutils are absent.
+"""The pure layers import in a Python where Blender's modules cannot be imported.
 
-Every module under addon/ is pure except the Blender glue listed here; a new glue module
-must be added to GLUE on purpose, so the boundary stays visible.
+Every module under ``addon/core/`` and ``addon/io/`` is imported with ``bpy``, ``gpu``, ``bmesh``,
+``mathutils`` (and their helpers) made unimportable. There is no allow-list: a new module in
+those folders is checked the day it is added, and one that imports bpy fails here.
 """
 
 import subprocess
@@ -9,32 +10,43 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-GLUE = {"properties", "engine", "gpu_cache", "panels", "viewport", "objects", "scene_volumes", "node_tree",
-        "tf_nodes", "ui", "histogram_image", "tf_ops", "tf_panel", "import_volume"}
+PURE_FOLDERS = ("addon/core", "addon/io")
+BLOCKED = ("bpy", "gpu", "bmesh", "mathutils", "bpy_extras", "gpu_extras", "nodeitems_utils", "addon_utils")
 
 
-def pure_modules():
+def pure_modules() -> list[str]:
     names = []
-    for path in sorted((ROOT / "addon").rglob("*.py")):
-        rel = path.relative_to(ROOT).with_suffix("")
-        if rel.name == "__init__":
-            rel = rel.parent
-        if rel.name not in GLUE:
-            names.append(".".join(rel.parts))
+    for folder in PURE_FOLDERS:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = path.relative_to(ROOT).with_suffix("")
+            parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+            names.append(".".join(("volray", *parts)))
     return names
 
 
-def test_core_imports_without_bpy():
-    modules = pure_modules()
-    assert "addon.volume" in modules and len(modules) > 5
+def import_blocked(modules: list[str]) -> subprocess.CompletedProcess:
     code = ("import sys\n"
-            "for blocked in ('bpy', 'gpu', 'mathutils', 'bpy_extras', 'gpu_extras'):\n"
+            f"for blocked in {BLOCKED!r}:\n"
             "    sys.modules[blocked] = None\n"
             f"sys.path.insert(0, {str(ROOT)!r})\n"
+            "from tools.volray_dev import load_extension\n"
+            "load_extension()\n"
             "import importlib\n"
             f"for name in {modules!r}:\n"
             "    importlib.import_module(name)\n"
             "print('ok', len(sys.modules))\n")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/")
+
+
+def test_pure_layers_import_without_blender():
+    modules = pure_modules()
+    assert "volray.addon.core.segment_optics" in modules and "volray.addon.io.raw" in modules
+    result = import_blocked(modules)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("ok")
+
+
+def test_the_check_fails_on_a_module_that_imports_bpy(tmp_path):
+    """The import guard itself works: a bpy import in a pure folder would be caught."""
+    result = import_blocked(["volray.addon.blender.engine"])
+    assert result.returncode != 0 and "bpy" in result.stderr

@@ -5,9 +5,9 @@ import doctest
 import numpy as np
 import pytest
 
-from addon import skipping
-from addon.reference import sample_trilinear
-from addon.skipping import build_macro_grid, occupancy, occupied_bounds
+from volray.addon.core import skipping
+from volray.addon.core.reference import sample_trilinear
+from volray.addon.core.skipping import build_macro_grid, occupancy, occupied_bounds
 
 
 def test_doctests():

@@ -8,24 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from addon import transfer_function
-from addon.transfer_function import (
-    ALPHA_MAX,
-    DEFAULT_LUT_SIZE,
-    LUT_KINK_ERROR,
-    MAX_LUT_SIZE,
-    PRESETS,
-    Lut,
-    TransferFunction,
-    TransferFunctionError,
-    extinction_from_opacity,
-    from_json,
-    load_json,
-    opacity_from_extinction,
-    preset,
-    save_json,
-    to_json,
-)
+from volray.addon.core import transfer_function
+from volray.addon.core.transfer_function import ALPHA_MAX, DEFAULT_LUT_SIZE, LUT_KINK_ERROR, MAX_LUT_SIZE, PRESETS, Lut, TransferFunction, TransferFunctionError, extinction_from_opacity, from_json, load_json, opacity_from_extinction, preset, save_json, to_json
 
 
 def lut_errors(tf, lut, voxel_size=1.0, n=200_001):
@@ -43,7 +27,7 @@ def lut_errors(tf, lut, voxel_size=1.0, n=200_001):
 
 def random_smooth_tfs(count, seed=5):
     """TFs with 2-7 opacity points at least 0.05 apart, any colour map, gamma 1-2."""
-    from addon.colormaps import COLORMAPS
+    from volray.addon.core.colormaps import COLORMAPS
 
     rng = np.random.default_rng(seed)
     for _ in range(count):

@@ -5,16 +5,8 @@ import doctest
 import numpy as np
 import pytest
 
-from addon import windowing
-from addon.windowing import (
-    Histogram,
-    data_range,
-    histogram,
-    level_width,
-    sanitize_nonfinite,
-    window,
-    window_from_level_width,
-)
+from volray.addon.core import windowing
+from volray.addon.core.windowing import Histogram, data_range, histogram, level_width, sanitize_nonfinite, window, window_from_level_width
 
 
 def test_doctests():

@@ -30,9 +30,9 @@ def main(zip_path, repo_root, out_dir):
 
     from importlib import import_module
 
-    objects = import_module(MODULE + ".addon.objects")
-    tfm = import_module(MODULE + ".addon.transfer_function")
-    engine = import_module(MODULE + ".addon.engine")
+    objects = import_module(MODULE + ".addon.blender.objects")
+    tfm = import_module(MODULE + ".addon.core.transfer_function")
+    engine = import_module(MODULE + ".addon.blender.engine")
     # Not read_factory_settings: that resets the preferences and so disables the extension.
     for other in list(bpy.data.objects):
         bpy.data.objects.remove(other)

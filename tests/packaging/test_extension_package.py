@@ -10,10 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("bpy", reason="packaging tests use Blender's extension tool from the bpy module")
+
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
 
 from tools.build_extension import build, validate  # noqa: E402
 
@@ -32,8 +31,8 @@ def test_manifest_validates_with_blenders_tool():
 def test_zip_holds_the_extension_and_no_tests_or_data(built_zip):
     names = zipfile.ZipFile(built_zip).namelist()
     assert "blender_manifest.toml" in names and "__init__.py" in names
-    assert "gpu_shaders/main_frag.glsl" in names and "addon/engine.py" in names
-    assert "addon/readers/nrrd.py" in names
+    assert "gpu_shaders/main_frag.glsl" in names and "addon/blender/engine.py" in names
+    assert "addon/io/nrrd.py" in names
     forbidden = ("tests/", "samples/", "tools/", "docs/", ".venv", ".ci/", "out/", ".git/")
     assert not [n for n in names if n.startswith(forbidden)]
     assert not [n for n in names if n.endswith((".raw", ".raw.gz", ".vdb", ".exr", ".pyc"))]

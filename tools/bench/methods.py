@@ -62,9 +62,9 @@ def _lattice(image, stride):
 
 def run_scene(scene, reference, methods, width, height, runs, warmup, stride, log=print) -> list:
     """Time every method and step on the GPU and measure its error; returns result records."""
-    from volray.addon import gpu_renderer
-    from volray.addon.gpu_params import MarchSettings
-    from volray.addon.metrics import image_error
+    from volray.addon.render import renderer as gpu_renderer
+    from volray.addon.render.params import MarchSettings
+    from volray.addon.core.metrics import image_error
 
     from .pow_variant import pow_lut_table, render_pow_frame
 

@@ -65,7 +65,7 @@ def get_pow_shader(ref_length_world: float):
 
 def render_pow_frame(item, ref_length_world, view, projection, width, height, march):
     """``gpu_renderer.render_frame`` for one item with the pow variant: a ``FrameResult``."""
-    from volray.addon.gpu_renderer import FrameResult, draw_item
+    from volray.addon.render.renderer import FrameResult, draw_item
 
     shader, compile_seconds = get_pow_shader(ref_length_world)
     start = time.perf_counter()

@@ -29,8 +29,8 @@ def _settings(name):
 
 def _work(args):
     name, quick, width, height, stride, rows = args
-    from addon.camera import pixel_rays
-    from addon.reference import render_rays_reference
+    from volray.addon.core.camera import pixel_rays
+    from volray.addon.core.reference import render_rays_reference
 
     from .scenes import make_scene, scene_camera
 

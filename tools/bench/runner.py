@@ -132,7 +132,7 @@ def main(argv=None) -> int:
                                                         runs, warmup, stride, log))
         closed = None
         if scene.exact is not None:
-            from addon.camera import pixel_rays
+            from volray.addon.core.camera import pixel_rays
 
             from .scenes import scene_camera
 
@@ -151,7 +151,7 @@ def main(argv=None) -> int:
             log(f"peer {peer}: scene {n}")
             recs, info = run_peer(peer, n, quick, width, height, runs, out / "peers", log)
             ref, _ = refs[n]
-            from addon.metrics import image_error
+            from volray.addon.core.metrics import image_error
 
             for r in recs:
                 img = r.pop("image_path", None)

@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from addon import analytic
-from addon.camera import look_at, perspective_matrix
-from addon.transfer_function import Lut, TransferFunction, load_json
-from addon.volume import index_to_object_matrix, texture_to_index_matrix
+from volray.addon.core import analytic
+from volray.addon.core.camera import look_at, perspective_matrix
+from volray.addon.core.transfer_function import Lut, TransferFunction, load_json
+from volray.addon.core.volume import index_to_object_matrix, texture_to_index_matrix
 
 ROOT = Path(__file__).resolve().parents[2]
 

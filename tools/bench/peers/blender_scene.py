@@ -40,7 +40,7 @@ def build(scene, width, height, folder: Path, lut_interpolation="Linear"):
     import bpy
     from mathutils import Matrix
 
-    from addon.volume import texture_to_index_matrix
+    from volray.addon.core.volume import texture_to_index_matrix
     from tools.bench.scenes import camera_parameters
 
     bpy.ops.wm.read_factory_settings(use_empty=True)

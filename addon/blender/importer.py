@@ -1,0 +1,257 @@
+"""Importing volumes as VolRay objects, as plain Python functions for scripts and batch jobs (bpy glue).
+
+The File > Import operators (``operators/import_ops.py``) call these; so can any script::
+
+    import bpy
+    from bl_ext.user_default.volray.addon.import_volume import import_volume   # in Blender
+    # (in a bpy-module process loaded by tools/volray_dev.py: from volray.addon.import_volume import ...)
+
+    ct = import_volume("/data/head_256x256x113_uint16.raw")                  # layout from the name
+    mri = import_volume("/data/knee.raw", raw_options={"shape": (320, 320, 40), "dtype": "int16",
+                                                        "byte_order": "big", "spacing": (0.5, 0.5, 3.0)})
+    seg = import_volume("/data/seg.nhdr", nonfinite="min")
+    smoke = import_volume("/sim/cache/data/fluid_data_0001.vdb", sequence=True)   # follows the scene frame
+    surf = import_volume("/data/bunny_ls.vdb", grid="ls_bunny")   # a level set: drawn as its zero isosurface
+
+Everything that can fail (missing file, bad layout, unknown grid, empty grid, corrupt VDB, over the memory
+budget) fails while reading, before any data-block exists, with a :class:`~addon.readers.errors.VolumeReadError`
+(a ``ValueError``) or an ``OSError`` whose message says what to fix. Nothing half-made is left behind.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import bpy
+
+from ..render import resource_cache
+from . import objects
+from ..io import sequence_frames
+from ..io import formats, raw, vdb
+from ..io.errors import VolumeReadError
+
+__all__ = ["ImportResult", "VolumeImportWarning", "import_volume", "import_volume_report", "read_options_for",
+           "use_volray_for_volume_object"]
+
+#: Raw layout keys a caller may give (``raw_options``); anything not given comes from the file name.
+RAW_KEYS = ("shape", "dtype", "byte_order", "header_bytes", "spacing", "origin", "gzip")
+
+
+class VolumeImportWarning(UserWarning):
+    """Something the import changed or guessed that the user should know (NaN/Inf replaced, downsampled)."""
+
+
+@dataclass
+class ImportResult:
+    """The object made and the messages an operator shows (``level`` is a ``self.report`` type)."""
+
+    object: object
+    volume: object
+    messages: list = field(default_factory=list)  # [(level, text)]
+
+
+def _scene_frame(frame):
+    if frame is not None:
+        return int(frame)
+    scene = getattr(bpy.context, "scene", None)
+    return int(scene.frame_current) if scene is not None else 1
+
+
+def _raw_layout(path: Path, raw_options) -> dict:
+    """Full raw layout: the caller's values over what the file name says; the voxel type must come from one."""
+    given = {} if raw_options is None else dict(vars(raw_options) if isinstance(raw_options, raw.RawOptions)
+                                                else raw_options)
+    unknown = sorted(set(given) - set(RAW_KEYS))
+    if unknown:
+        raise VolumeReadError(f"unknown raw option(s) {', '.join(unknown)}; known: {', '.join(RAW_KEYS)}")
+    hints = raw.parse_raw_filename(path.name)
+    missing = [label for key, label in (("shape", "dimensions"), ("dtype", "voxel type"))
+               if given.get(key) is None and getattr(hints, key) is None]
+    if missing:
+        raise VolumeReadError(
+            f"{path.name}: a raw file has no header, and neither the options nor the file name give the "
+            f"{' and '.join(missing)} (names like head_256x256x113_uint16.raw do); enter them in the import options"
+        )
+    layout = hints.options(**{k: v for k, v in given.items() if v is not None})  # validates every value
+    options = {"shape": list(layout.shape), "dtype": layout.dtype, "byte_order": layout.byte_order,
+               "header_bytes": layout.header_bytes, "spacing": list(layout.spacing), "origin": list(layout.origin)}
+    if layout.gzip is not None:
+        options["gzip"] = layout.gzip
+    return options
+
+
+def read_options_for(read_path, *, raw_options=None, grid=None, nonfinite="zero",
+                     memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False) -> tuple[dict, dict]:
+    """The ``read_volume`` keyword arguments an object stores for a file, and the settings its data implies.
+
+    Raw files get their full layout (so a sequence's other frames do not depend on their names); VDB files get
+    the chosen grid's name, and a level set is read negated and drawn as the isosurface at 0 (``settings``
+    ``{'mode': 'iso', 'isovalue': 0.0}``).
+    """
+    read_path = Path(read_path)
+    kind = formats.volume_format(read_path)
+    fill = str(nonfinite).lower()
+    if fill not in formats.NONFINITE_FILLS:
+        raise VolumeReadError(f"unknown NaN/Inf fill {nonfinite!r}; use one of {', '.join(formats.NONFINITE_FILLS)}")
+    options = {"nonfinite": fill}
+    settings = {}
+    if kind == "raw":
+        options["raw_options"] = _raw_layout(read_path, raw_options)
+    elif raw_options:
+        raise VolumeReadError(f"{read_path.name}: raw options are for headerless .raw files; this file has a "
+                              "header (or is a VDB), so leave them out")
+    if kind == "vdb":
+        info = vdb.choose_grid(read_path, vdb.list_grids(read_path), grid or None)
+        options.update(grid=info.name, memory_budget_bytes=int(memory_budget_bytes), downsample=bool(downsample))
+        if info.is_level_set:
+            options["negate"] = True
+            settings.update(mode="iso", isovalue=0.0)
+    elif grid:
+        raise VolumeReadError(f"{read_path.name}: only .vdb files have grids; leave the grid name empty")
+    return options, settings
+
+
+def _object_name(path: Path, seq) -> str:
+    if seq is not None:
+        base = seq.prefix.rstrip("_-. ") or Path(seq.suffix).stem
+    else:
+        base = path.name
+        while Path(base).suffix.lower() in {".raw", ".gz", ".nhdr", ".nrrd", ".mhd", ".mha", ".vdb"}:
+            base = base[: -len(Path(base).suffix)]
+    return base or "Volume"
+
+
+def _stored(path: str, relative: bool) -> str:
+    """The path an object keeps: ``//``-relative to the saved .blend when asked (and possible), else absolute."""
+    if relative and bpy.data.filepath:
+        try:
+            return bpy.path.relpath(path)
+        except ValueError:  # another drive on Windows
+            return path
+    return path
+
+
+def _messages(name: str, volume) -> list:
+    meta = volume.metadata
+    out = []
+    count = int(meta.get("nonfinite_count", 0))
+    if count:
+        fill = meta.get("nonfinite_fill", "zero")
+        what = {"zero": "replaced with 0", "min": "replaced with the smallest finite value",
+                "none": "kept (they may blank whole rays)"}.get(fill, fill)
+        out.append(("WARNING", f"VolRay: {name}: {count} NaN/Inf voxels {what}; set 'NaN/Inf Values' to change"))
+    factor = int(meta.get("downsample", 1) or 1)
+    if factor > 1:
+        out.append(("WARNING", f"VolRay: {name}: downsampled {factor}x per axis to fit the memory budget"))
+    if meta.get("level_set"):
+        out.append(("INFO", f"VolRay: {name}: grid {meta.get('grid')!r} is a level set; drawn as its zero "
+                            "isosurface (Isosurface mode, values negated so inside is positive)"))
+    return out
+
+
+def import_volume_report(path, collection=None, *, name=None, raw_options=None, grid=None, nonfinite="zero",
+                         memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False, sequence=False,
+                         frame_offset=0, frame_mode="extend", relative_path=False, tf_json="",
+                         frame=None) -> ImportResult:
+    """:func:`import_volume`, returning the object with the messages the import produced (for operators)."""
+    given = str(path)
+    abs_path = bpy.path.abspath(given)
+    seq = None
+    read_path = abs_path
+    if sequence:
+        seq = sequence_frames.sequence_of(abs_path)
+        read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), frame_offset, frame_mode)
+    options, settings = read_options_for(read_path, raw_options=raw_options, grid=grid, nonfinite=nonfinite,
+                                         memory_budget_bytes=memory_budget_bytes, downsample=downsample)
+    _key, volume = resource_cache.data_cache().get(read_path, options)  # every read error happens here
+    if sequence:
+        settings.update(use_sequence=True, frame_offset=int(frame_offset), frame_mode=str(frame_mode).lower())
+    name = name or _object_name(Path(abs_path), seq)
+    collection = collection or bpy.context.collection or bpy.context.scene.collection
+    stored = _stored(abs_path, relative_path)
+    if formats.volume_format(read_path) == "vdb":
+        blender_sequence = None
+        volume_file = stored
+        if seq is not None:
+            blender_sequence = sequence_frames.blender_volume_sequence(seq, frame_offset, frame_mode)
+            volume_file = _stored(str(seq.path(seq.first)), relative_path)  # Blender swaps a member's digits
+        obj = objects.create_vdb_object(collection, name, stored, options, tf_json, volume_filepath=volume_file,
+                                        blender_sequence=blender_sequence, **settings)
+    else:
+        obj = objects.create_volume_object(collection, name, stored, options, tf_json, volume=volume, **settings)
+    return ImportResult(obj, volume, _messages(obj.name, volume))
+
+
+def import_volume(path, collection=None, **read_options):
+    """Import a raw, NRRD (``.nhdr``/``.nrrd``), MetaImage (``.mhd``/``.mha``) or OpenVDB file as a VolRay object.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file; ``//``-relative paths are relative to the open .blend. With ``sequence=True``, any member of a
+        numbered sequence (``smoke_0001.vdb``) or a pattern (``smoke_####.vdb``).
+    collection : bpy.types.Collection, optional
+        Where the object is linked (default: the context collection).
+    **read_options
+        ``raw_options`` (dict: ``shape`` (x, y, z), ``dtype``, ``byte_order``, ``header_bytes``, ``spacing``,
+        ``origin``, ``gzip``; what is left out comes from the file name), ``grid`` (VDB grid name; default
+        ``density``, else the first float grid), ``nonfinite`` (``'zero'``, ``'min'`` or ``'none'``),
+        ``memory_budget_bytes`` and ``downsample`` (VDB), ``sequence``, ``frame_offset`` (file frame = scene
+        frame + offset), ``frame_mode`` (``'extend'``, ``'repeat'``, ``'ping_pong'``, ``'error'``),
+        ``relative_path`` (store a ``//`` path; the .blend must be saved), ``tf_json``, ``name``, ``frame``
+        (the frame read now; default the scene's).
+
+    Returns
+    -------
+    bpy.types.Object
+        A box-proxy mesh object (raw, NRRD, MetaImage) or Blender's Volume object (VDB), with ``obj.volray``
+        filled. NaN/Inf replacements and downsampling are announced with :class:`VolumeImportWarning`.
+
+    Raises
+    ------
+    VolumeReadError, OSError
+        Nothing was created.
+    """
+    result = import_volume_report(path, collection, **read_options)
+    for level, text in result.messages:
+        if level == "WARNING":
+            warnings.warn(text, VolumeImportWarning, stacklevel=2)
+    return result.object
+
+
+def use_volray_for_volume_object(obj, *, grid=None, nonfinite="zero", memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET,
+                                 downsample=False, frame=None) -> list:
+    """Render an existing Volume object (an imported VDB, a fluid cache) with VolRay; return the messages.
+
+    The VolRay settings come from the Volume data-block: its file path (kept as written, ``//`` paths stay
+    relative), its sequence settings (translated by ``sequence_frames.from_blender_volume``). The current frame's file
+    is read first, so an unreadable file changes nothing.
+    """
+    if obj is None or obj.type != "VOLUME":
+        raise VolumeReadError(f"{getattr(obj, 'name', obj)}: not a Volume object; select one")
+    data = obj.data
+    if data.packed_file is not None:
+        raise VolumeReadError(f"{obj.name}: its VDB file is packed into the .blend; unpack it (File > External "
+                              "Data) so VolRay can read it")
+    if not data.filepath:
+        raise VolumeReadError(f"{obj.name}: its Volume has no file (made in memory by nodes or a simulation); "
+                              "bake or save it to a .vdb first")
+    abs_path = bpy.path.abspath(data.filepath, library=data.library)
+    settings = {"use_sequence": bool(data.is_sequence)}
+    notes = []
+    read_path = abs_path
+    if data.is_sequence:
+        offset, mode, note = sequence_frames.from_blender_volume(data.frame_start, data.frame_offset, data.sequence_mode)
+        settings.update(frame_offset=offset, frame_mode=mode)
+        if note:
+            notes.append(("INFO", f"VolRay: {obj.name}: {note}"))
+        read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), offset, mode)
+    options, implied = read_options_for(read_path, grid=grid, nonfinite=nonfinite,
+                                        memory_budget_bytes=memory_budget_bytes, downsample=downsample)
+    _key, volume = resource_cache.data_cache().get(read_path, options)
+    settings.update(implied)
+    objects.apply_settings(obj, data.filepath, options, obj.volray.tf_json, **settings)
+    return _messages(obj.name, volume) + notes
+

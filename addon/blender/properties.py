@@ -1,0 +1,178 @@
+"""VolRay's Blender properties: per-object volume settings and per-scene render settings.
+
+Voxel data is never stored here: an object keeps its source path and read options, and the
+data is (re)loaded through the data cache on file load, undo and render.
+"""
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+
+MODE_ITEMS = (
+    ("composite", "Composite", "Emission-absorption integral with the transfer function"),
+    ("mip", "Maximum Intensity", "Colour of the largest value along each ray"),
+    ("minip", "Minimum Intensity", "Colour of the smallest value along each ray"),
+    ("average", "Average", "Colour of the mean value along each ray"),
+    ("iso", "Isosurface", "First surface where the value reaches the isovalue, shaded with a headlight"),
+)
+
+
+FRAME_MODE_ITEMS = (
+    ("extend", "Hold", "Hold the first file before the sequence and the last one after it"),
+    ("repeat", "Repeat", "Loop the sequence"),
+    ("ping_pong", "Ping-Pong", "Play the sequence forwards, then backwards"),
+    ("error", "Error", "Fail the render at a frame that has no file of its own (batch jobs that need every frame)"),
+)
+
+
+def _is_tf_tree(_settings, tree):
+    from .tf_tree import TREE_IDNAME
+
+    return tree.bl_idname == TREE_IDNAME
+
+
+class VolRayObjectSettings(bpy.types.PropertyGroup):
+    is_volume: BoolProperty(
+        name="VolRay Volume",
+        description="Render this object's box as a VolRay volume",
+        default=False,
+    )
+    source_path: StringProperty(
+        name="Source",
+        description="Volume file the voxels are read from (raw, .nhdr, .mhd or .vdb); not stored in the .blend",
+        subtype="FILE_PATH",
+        options={"PATH_SUPPORTS_BLEND_RELATIVE"},  # "//" paths (relative to the .blend) are the point
+        default="",
+    )
+    read_options: StringProperty(
+        name="Read Options",
+        description="Reader options as JSON (shape, dtype, byte order, header bytes, spacing, grid)",
+        default="{}",
+    )
+    tf_json: StringProperty(
+        name="Transfer Function",
+        description="Transfer function in VolRay's JSON format (docs/TF_JSON.md)",
+        default="",
+    )
+    mode: EnumProperty(
+        name="Mode",
+        description="How samples along a ray are combined",
+        items=MODE_ITEMS,
+        default="composite",
+    )
+    tf_tree: PointerProperty(
+        name="TF Tree",
+        description="VolRay transfer-function node tree this volume is rendered with (overrides Transfer Function)",
+        type=bpy.types.NodeTree,
+        poll=_is_tf_tree,
+    )
+    tf_histogram_log: BoolProperty(
+        name="Log Histogram",
+        description="Show the histogram's counts on a logarithmic scale (log10(1 + count))",
+        default=True,
+    )
+    isovalue: FloatProperty(
+        name="Isovalue",
+        description="Data value of the surface drawn in Isosurface mode, in data units",
+        default=0.5,
+    )
+    shading: BoolProperty(
+        name="Gradient Shading",
+        description="Shade composite samples with a headlight on the data gradient (costs about 6 extra fetches "
+                    "per visible sample; off costs nothing)",
+        default=False,
+    )
+    # Time series (addon/sequences.py): the source path is one member or a #### pattern of a numbered sequence.
+    use_sequence: BoolProperty(
+        name="Sequence",
+        description="The source is one file of a numbered sequence (smoke_0001.vdb ...); the file drawn follows "
+                    "the scene frame, and only that file is read",
+        default=False,
+    )
+    frame_offset: IntProperty(
+        name="Frame Offset",
+        description="Added to the scene frame to get the file's frame number (file frame = scene frame + offset)",
+        default=0,
+    )
+    frame_mode: EnumProperty(
+        name="Outside the Files",
+        description="Which file is drawn at frames before the first or after the last file",
+        items=FRAME_MODE_ITEMS,
+        default="extend",
+    )
+
+
+class VolRayRenderSettings(bpy.types.PropertyGroup):
+    step_voxels: FloatProperty(
+        name="Step",
+        description="Distance between samples along a ray, in voxels of the smallest spacing",
+        default=0.5, min=0.01, soft_min=0.05, soft_max=4.0,
+    )
+    early_termination: FloatProperty(
+        name="Early Termination",
+        description=("Stop a ray once its opacity reaches this value; the colour lost behind is at most "
+                     "1 - value (default: half an 8-bit level)"),
+        default=1.0 - 0.5 / 255.0, min=0.5, max=1.0, precision=6,
+    )
+    jitter: BoolProperty(
+        name="Jitter",
+        description="Offset each pixel's first sample (seeded by frame) to turn wood-grain banding into fine noise",
+        default=False,
+    )
+    jitter_viewport: BoolProperty(
+        name="Jitter in Viewport",
+        description="Offset each pixel's first sample in the viewport",
+        default=True,
+    )
+    preintegrated: BoolProperty(
+        name="Pre-Integration",
+        description="Integrate each segment exactly between its two end values (a table rebuilt when the TF or step "
+                    "changes): sharp transfer functions need 8-16x fewer samples for the same error",
+        default=False,
+    )
+    skipping: BoolProperty(
+        name="Empty-Space Skipping",
+        description="Jump over macro cells the transfer function makes fully transparent (changes no pixel)",
+        default=True,
+    )
+    proxy_start: BoolProperty(
+        name="Proxy Geometry Start",
+        description="With skipping, rasterise the faces around visible macro cells to start each ray at its first "
+                    "visible cell (object-order skipping; changes no pixel; measured slower than the shader's own "
+                    "jumps on the CPU renderer, so off by default)",
+        default=False,
+    )
+    max_texture_size: IntProperty(
+        name="Max Texture Size",
+        description="Largest edge of one 3D texture, in voxels (OpenGL 4.5 guarantees 2048); larger volumes are "
+                    "split into bricks (composite) or downsampled with a warning (other modes)",
+        default=2048, min=16, max=16384,
+    )
+    gpu_memory_mb: IntProperty(
+        name="GPU Memory Budget",
+        description="Most GPU memory one volume may hold, in MiB; a larger volume is drawn brick by brick, "
+                    "uploading each in turn (slower, never more than this resident)",
+        default=4096, min=1, subtype="NONE",
+    )
+    max_steps: IntProperty(
+        name="Max Steps",
+        description="Most segments per ray (llvmpipe stops any shader loop after 65,535 iterations); "
+                    "truncated rays are counted and reported",
+        default=60000, min=1, max=65000,
+    )
+
+
+_CLASSES = (VolRayObjectSettings, VolRayRenderSettings)
+
+
+def register():
+    for cls in _CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Object.volray = PointerProperty(type=VolRayObjectSettings)
+    bpy.types.Scene.volray = PointerProperty(type=VolRayRenderSettings)
+
+
+def unregister():
+    del bpy.types.Scene.volray
+    del bpy.types.Object.volray
+    for cls in reversed(_CLASSES):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,199 @@
+"""Turns the VolRay objects of an evaluated scene into draw items (bpy glue, thin).
+
+Reads Blender properties into plain values and calls the core: the data cache, the TF
+model and the GPU cache.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..render import resource_cache
+from ..core.camera import as_matrix
+from ..render.params import MarchSettings
+
+
+class SceneVolumeError(RuntimeError):
+    """A VolRay object cannot be drawn; the message names the object and the fix."""
+
+
+@dataclass(frozen=True)
+class VolumeSetup:
+    name: str
+    texture_to_world: np.ndarray
+    world_voxel: float
+
+
+def world_voxel_length(matrix_world: np.ndarray, index_to_object: np.ndarray) -> float:
+    """Smallest world length of one voxel step along an index axis (any rotation, scale)."""
+    axes = matrix_world[:3, :3] @ index_to_object[:3, :3]
+    return float(np.linalg.norm(axes, axis=0).min())
+
+
+def volray_objects(depsgraph):
+    """Evaluated VolRay objects with their world matrices (the depsgraph holds only visible ones)."""
+    for instance in depsgraph.object_instances:
+        obj = instance.object
+        settings = getattr(obj, "volray", None)
+        if settings is not None and settings.is_volume:
+            yield obj, as_matrix(instance.matrix_world)
+
+
+def _default_tf(volume, key=None):
+    """Grayscale ramp over the data's 0.5-99.5 % range (computed once per data key)."""
+    from ..core import transfer_function, windowing
+
+    def make():
+        lo, hi = windowing.data_range(volume.array, percentiles=(0.5, 99.5))
+        return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
+
+    return make() if key is None else resource_cache.cached("default_tf", key, make)
+
+
+def object_tf(obj, volume, key=None):
+    """The object's TF: its node tree if set, else its JSON if set, else the default over the data's robust range.
+
+    A tree that became invalid renders with the last TF it evaluated to (its nodes show the
+    message); one that was never valid is an error.
+    """
+    from ..core import transfer_function
+
+    tree = obj.volray.tf_tree
+    if tree is not None:
+        from . import tf_tree as tf_nodes
+
+        tf, error = tf_nodes.tree_tf_or_last_valid(tree)
+        if tf is None:
+            raise SceneVolumeError(f"{obj.name}: its VolRay transfer-function tree {tree.name!r} is invalid "
+                                   f"({error}); fix the node it names")
+        return tf
+    text = obj.volray.tf_json
+    if not text:
+        return _default_tf(volume, key)
+    try:
+        # Parsed once per distinct text, not at every redraw (the TF object memoises its hash too).
+        return resource_cache.cached("tf_json", text, lambda: transfer_function.from_json(text))
+    except ValueError as exc:
+        raise SceneVolumeError(f"{obj.name}: its VolRay transfer function is invalid ({exc}); "
+                               "reset it from a preset") from exc
+
+
+@dataclass
+class _SceneVolume:
+    obj: object
+    matrix_world: np.ndarray
+    key: tuple
+    volume: object
+    world_voxel: float
+
+
+def _scene_frame() -> int:
+    """The frame being drawn: the context scene's (render() and the viewport run with it set)."""
+    import bpy
+
+    scene = getattr(bpy.context, "scene", None)
+    return int(scene.frame_current) if scene is not None else 1
+
+
+def _load(obj, matrix_world, frame: int | None = None) -> _SceneVolume:
+    """Read (through the data cache) the file an object draws; for a sequence, only the current frame's file.
+
+    ``frame`` defaults to the context scene's current frame.
+    """
+    import bpy
+
+    settings = obj.volray
+    if not settings.source_path:
+        raise SceneVolumeError(f"{obj.name}: no VolRay source file is set; import a volume or set its path")
+    try:
+        options = json.loads(settings.read_options or "{}")
+    except json.JSONDecodeError as exc:
+        raise SceneVolumeError(f"{obj.name}: read options are not valid JSON ({exc})") from exc
+    # A linked object's relative path is relative to its library's .blend, not to this file.
+    library = getattr(getattr(obj, "original", obj), "library", None)
+    path = bpy.path.abspath(settings.source_path, library=library)
+    if getattr(settings, "use_sequence", False):
+        from ..io.sequence_frames import frame_file
+
+        try:
+            path = frame_file(path, _scene_frame() if frame is None else frame, settings.frame_offset,
+                              settings.frame_mode)
+        except ValueError as exc:
+            raise SceneVolumeError(f"{obj.name}: cannot follow the sequence {path!r}: {exc}; fix the object's "
+                                   "VolRay source path or its frame settings") from exc
+    try:
+        key, volume = resource_cache.data_cache().get(path, options)
+    except (OSError, ValueError) as exc:
+        raise SceneVolumeError(f"{obj.name}: cannot read {path!r}: {exc}") from exc
+    return _SceneVolume(obj, matrix_world, key, volume, world_voxel_length(matrix_world, volume.index_to_object))
+
+
+def object_features(obj_settings, render_settings, tf=None) -> tuple:
+    """Shader features for one object: only what it uses is compiled in."""
+    if obj_settings.mode != "composite":
+        return ()
+    features = []
+    if tf is not None and tf.needs_gradient:
+        features.append("gradient_opacity")
+    if render_settings.preintegrated:
+        features.append("preintegrated")
+    if render_settings.skipping:
+        features.append("skipping")
+        if render_settings.proxy_start:
+            features.append("proxy_start")
+    if obj_settings.shading:
+        features.append("shading")
+    return tuple(features)
+
+
+#: Warnings of the last collect_draw_items (e.g. a downsampled volume); the engine reports them.
+last_warnings: list = []
+
+
+def _draw_items(sv: _SceneVolume, render_settings, step_world: float, view, projection) -> list:
+    from ..render import renderer
+
+    settings = sv.obj.volray
+    tf = object_tf(sv.obj, sv.volume, sv.key)
+    limits = renderer.Limits(render_settings.max_texture_size, render_settings.gpu_memory_mb * (1 << 20))
+    return renderer.prepare_items(
+        sv.volume.array, sv.matrix_world @ sv.volume.texture_to_object, tf, step_world=step_world,
+        voxel_size=sv.world_voxel, mode=settings.mode, features=object_features(settings, render_settings, tf),
+        isovalue=settings.isovalue, data_key=sv.key, view=view, projection=projection, limits=limits,
+        resources=resource_cache, warnings=last_warnings, name=sv.obj.name)
+
+
+def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None):
+    """Draw items for every visible VolRay object plus the world step for the scene.
+
+    The step is ``step_voxels`` times the smallest world voxel length over the volumes, so
+    every volume is sampled at least that finely. ``view`` and ``projection`` order the bricks
+    of volumes too large for one texture.
+    """
+    last_warnings.clear()
+    resource_cache.begin_draw()
+    frame = depsgraph.scene.frame_current  # the evaluated scene's frame, also in batch and farm renders
+    volumes = [_load(obj, matrix_world, frame) for obj, matrix_world in volray_objects(depsgraph)]
+    step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
+    render_settings = depsgraph.scene.volray
+    view = np.eye(4) if view is None else view
+    projection = np.eye(4) if projection is None else projection
+    items = []
+    for sv in volumes:
+        items += _draw_items(sv, render_settings, step_world, view, projection)
+    resource_cache.end_draw()
+    return items, step_world
+
+
+def march_settings(scene, step_world: float, viewport: bool) -> MarchSettings:
+    rs = scene.volray
+    return MarchSettings(
+        step_world=step_world,
+        jitter=rs.jitter_viewport if viewport else rs.jitter,
+        jitter_seed=scene.frame_current,
+        early_termination=rs.early_termination,
+        max_steps=rs.max_steps,
+    )

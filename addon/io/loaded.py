@@ -1,0 +1,54 @@
+"""``LoadedVolume``: a :class:`~addon.volume.VolumeData` plus what the reader learnt about the file.
+
+Readers return this subclass so everything that accepts a ``VolumeData`` accepts a reader's result, while the
+renderer and the UI can still see facts that do not fit the core type (a level set's isovalue, a VDB background,
+a reported downsample, the NRRD space name, the count of replaced NaN/Inf values).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..core.volume import VolumeData
+
+__all__ = ["LoadedVolume"]
+
+
+@dataclass
+class LoadedVolume(VolumeData):
+    """A volume read from a file, with reader metadata.
+
+    Attributes
+    ----------
+    metadata : dict
+        Plain Python values only (str, int, float, bool, tuples), so it can be shown in the UI or logged.
+        Keys a reader may set:
+
+        ``format``
+            ``'raw'``, ``'nrrd'``, ``'metaimage'`` or ``'vdb'``.
+        ``data_file``
+            The file the voxels came from (a detached header's data file).
+        ``space``
+            NRRD ``space`` / MetaImage ``AnatomicalOrientation`` as written in the file; object coordinates are
+            the file's own space coordinates, never flipped (LPS stays LPS).
+        ``grid``, ``grid_class``, ``background``
+            VDB grid name, class (``'fog volume'``, ``'level set'``, ``'unknown'``, ...) and background value,
+            the value of every voxel outside the active bounding box.
+        ``level_set``, ``iso_value``
+            ``True`` and ``0.0`` for a VDB level set: the array holds signed distances in world units, and the
+            renderer should draw the zero crossing as an isosurface instead of integrating it as a density.
+        ``vector_magnitude``
+            ``True`` when a vector grid was reduced to its magnitude.
+        ``downsample``
+            Integer factor applied per axis to fit a memory budget (1 = full resolution).
+        ``nonfinite_count``, ``nonfinite_fill``
+            Set by :func:`addon.readers.dispatch.read_volume`: how many NaN/Inf voxels were found and what
+            replaced them.
+
+    >>> import numpy as np
+    >>> vol = LoadedVolume(np.zeros((2, 3, 4), np.uint8), metadata={"format": "raw"})
+    >>> vol.shape_xyz, vol.metadata["format"]
+    ((4, 3, 2), 'raw')
+    """
+
+    metadata: dict = field(default_factory=dict)

@@ -1,0 +1,104 @@
+"""CPU mirror of the shader's ``VolrayParams`` uniform block (std140), without bpy.
+
+Every member is a vec4 or mat4, so std140 adds no padding and the ctypes layout below is
+the GLSL layout; ``tests/core/test_gpu_params.py`` checks the size against the GLSL source.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.camera import ndc_ray_basis
+
+__all__ = ["VolrayParams", "MarchSettings", "pack_params"]
+
+Vec4 = ctypes.c_float * 4
+Mat4 = ctypes.c_float * 16
+
+
+class VolrayParams(ctypes.Structure):
+    _fields_ = [
+        ("near_origin", Vec4),
+        ("near_dx", Vec4),
+        ("near_dy", Vec4),
+        ("dir_origin", Vec4),
+        ("dir_dx", Vec4),
+        ("dir_dy", Vec4),
+        ("world_to_texture", Mat4),
+        ("value_map", Vec4),
+        ("lut_map", Vec4),
+        ("march", Vec4),
+        ("frame", Vec4),
+        ("mode_params", Vec4),
+        ("macro", Vec4),
+        ("ndc_to_world", Mat4),
+        ("occupied_lo", Vec4),
+        ("occupied_hi", Vec4),
+        ("volume_size", Vec4),
+        ("brick_scale", Vec4),
+        ("brick_offset", Vec4),
+        ("brick_lo", Vec4),
+        ("brick_hi", Vec4),
+    ]
+
+
+@dataclass(frozen=True)
+class MarchSettings:
+    """How rays are marched; step in world units (the caller converts voxels to world)."""
+
+    step_world: float
+    jitter: bool = False
+    jitter_seed: int = 0
+    early_termination: float = 1.0 - 0.5 / 255.0
+    max_steps: int = 60000
+    depth_threshold: float = 0.5
+    isovalue: float = 0.0
+    ambient: float = 0.3
+
+
+def _vec4(values) -> Vec4:
+    v = list(float(x) for x in values) + [0.0] * (4 - len(values))
+    return Vec4(*v)
+
+
+def _mat4(matrix: np.ndarray) -> Mat4:
+    # GLSL matrices are column-major: flatten the transpose of the row-major numpy matrix.
+    return Mat4(*np.asarray(matrix, dtype=np.float64).T.ravel().tolist())
+
+
+def pack_params(view, projection, width, height, texture_to_world, value_map, lut_domain, lut_size,
+                march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0,
+                occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), gradient_max=1.0, volume_size=(1, 1, 1),
+                brick_map=((1.0, 1.0, 1.0), (0.0, 0.0, 0.0)), brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))) -> VolrayParams:
+    """Fill the uniform block for one volume and one camera (all inputs float64).
+
+    ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
+    ``(lo, hi)`` in data units. The LUT width is floored so a zero-width window is a step.
+    """
+    if march.step_world <= 0 or not np.isfinite(march.step_world):
+        raise ValueError(f"step must be a positive finite world length, got {march.step_world}")
+    if not 1 <= march.max_steps <= 65000:
+        raise ValueError(f"max_steps must be in [1, 65000] (llvmpipe stops loops at 65535), got {march.max_steps}")
+    basis = ndc_ray_basis(view, projection)
+    lo, hi = float(lut_domain[0]), float(lut_domain[1])
+    width_floor = max(hi - lo, 1e-30 * max(1.0, abs(lo), abs(hi)))
+    p = VolrayParams()
+    p.near_origin, p.near_dx, p.near_dy = (_vec4(b) for b in basis.near)
+    p.dir_origin, p.dir_dx, p.dir_dy = (_vec4(b) for b in basis.direction)
+    p.world_to_texture = _mat4(np.linalg.inv(np.asarray(texture_to_world, dtype=np.float64)))
+    p.value_map = _vec4((value_map[0], value_map[1], lut_size))
+    p.lut_map = _vec4((lo, 1.0 / width_floor, preint_size))
+    p.march = _vec4((march.step_world, 1.0 if march.jitter else 0.0, march.early_termination, march.max_steps))
+    p.frame = _vec4((width, height, march.jitter_seed, march.depth_threshold))
+    p.mode_params = _vec4((march.isovalue, march.ambient, gradient_floor, gradient_max))
+    p.macro = _vec4(tuple(float(c) for c in macro_cell))
+    p.ndc_to_world = _mat4(np.linalg.inv(np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64)))
+    p.occupied_lo = _vec4(occupied_bounds[0])
+    p.occupied_hi = _vec4(occupied_bounds[1])
+    p.volume_size = _vec4(tuple(float(n) for n in volume_size))
+    p.brick_scale, p.brick_offset = _vec4(brick_map[0]), _vec4(brick_map[1])
+    p.brick_lo, p.brick_hi = _vec4(brick_box[0]), _vec4(brick_box[1])
+    return p

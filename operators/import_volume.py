@@ -1,0 +1,424 @@
+"""File > Import entries for VolRay volumes, drag-and-drop handlers, and switching Volume objects to VolRay.
+
+The operators are thin: they turn their properties into the keyword arguments of
+``addon.import_volume.import_volume_report`` and its errors into ``self.report({'ERROR'}, ...)`` +
+``{'CANCELLED'}``. All reading happens before any data-block is made, so a failed import leaves nothing behind.
+"""
+
+from pathlib import Path
+
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatVectorProperty, IntProperty,
+                       IntVectorProperty, StringProperty)
+from bpy_extras.io_utils import ImportHelper
+
+_NONFINITE_ITEMS = (
+    ("zero", "Zero", "Replace NaN and Inf voxels with 0"),
+    ("min", "Smallest Value", "Replace NaN and Inf voxels with the smallest finite value"),
+    ("none", "Keep", "Keep NaN and Inf voxels (they can blank whole rays); only count them"),
+)
+_DTYPE_ITEMS = (
+    ("AUTO", "From File Name", "The voxel type the file name gives (name_256x256x128_uint16.raw)"),
+    ("u8", "uint8", "Unsigned 8-bit integers"),
+    ("i8", "int8", "Signed 8-bit integers"),
+    ("u16", "uint16", "Unsigned 16-bit integers"),
+    ("i16", "int16", "Signed 16-bit integers"),
+    ("u32", "uint32", "Unsigned 32-bit integers"),
+    ("i32", "int32", "Signed 32-bit integers"),
+    ("f32", "float32", "32-bit floating point"),
+    ("f64", "float64", "64-bit floating point"),
+)
+_BYTE_ORDER_ITEMS = (
+    ("AUTO", "From File Name", "The byte order the file name gives (_be, _le ...), else little endian"),
+    ("little", "Little Endian", "Least significant byte first (x86, ARM; most files)"),
+    ("big", "Big Endian", "Most significant byte first (old workstations, some scanners)"),
+)
+from ..addon.blender.properties import FRAME_MODE_ITEMS as _FRAME_MODE_ITEMS  #noqa: E402 (one list for both)
+_HEADER_SUFFIXES = (".nhdr", ".nrrd", ".mhd", ".mha")
+
+
+def _report_all(op, messages):
+    for level, text in messages:
+        op.report({level}, text)
+
+
+def _select_only(context, objs):
+    for other in context.view_layer.objects.selected:
+        other.select_set(False)
+    for obj in objs:
+        try:
+            obj.select_set(True)
+            context.view_layer.objects.active = obj
+        except (RuntimeError, ValueError):  # linked to a collection this view layer excludes: nothing to select
+            pass
+
+
+class _ImportVolumeBase(ImportHelper):
+    """Shared properties and execute() of the VolRay import operators."""
+
+    bl_options = {"REGISTER", "UNDO"}
+
+    files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
+    directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"})
+    nonfinite: EnumProperty(
+        name="NaN/Inf Values",
+        description="What replaces NaN and Inf voxels (they are counted and reported either way)",
+        items=_NONFINITE_ITEMS,
+        default="zero",
+    )
+    use_sequence: BoolProperty(
+        name="Sequence",
+        description="Treat the file as one frame of a numbered sequence (name_0001 ...): the file drawn follows "
+                    "the scene frame, and only that file is read",
+        default=False,
+    )
+    frame_offset: IntProperty(
+        name="Frame Offset",
+        description="Added to the scene frame to get the file's frame number (file frame = scene frame + offset)",
+        default=0,
+    )
+    frame_mode: EnumProperty(
+        name="Outside the Files",
+        description="Which file is drawn at frames before the first or after the last file",
+        items=_FRAME_MODE_ITEMS,
+        default="extend",
+    )
+    use_relative_path: BoolProperty(
+        name="Relative Path",
+        description="Store the file's path relative to the .blend (only when the .blend is saved)",
+        default=True,
+    )
+
+    def invoke(self, context, event):
+        # Drag and drop (FileHandler) sets the path: ask for the options in a popup instead of the browser.
+        return self.invoke_popup(context)
+
+    def _paths(self):
+        if self.files and self.directory and len(self.files) > 1:
+            return [str(Path(self.directory) / f.name) for f in self.files if f.name]
+        return [self.filepath]
+
+    def _read_kwargs(self, path: str) -> dict:
+        raise NotImplementedError
+
+    def execute(self, context):
+        from ..addon.blender.importer import import_volume_report
+
+        made, messages = [], []
+        for path in self._paths():
+            if not path:
+                self.report({"ERROR"}, "VolRay import: no file given; choose a volume file")
+                return {"CANCELLED"}
+            try:
+                result = import_volume_report(
+                    path, context.collection, nonfinite=self.nonfinite, sequence=self.use_sequence,
+                    frame_offset=self.frame_offset, frame_mode=self.frame_mode,
+                    relative_path=self.use_relative_path, **self._read_kwargs(path))
+            except (OSError, ValueError) as exc:  # VolumeReadError is a ValueError
+                for obj in made:  # several files: all or none
+                    _remove_object(obj)
+                self.report({"ERROR"}, f"VolRay import failed: {exc}")
+                return {"CANCELLED"}
+            made.append(result.object)
+            messages += result.messages
+        _report_all(self, messages)
+        _select_only(context, made)
+        return {"FINISHED"}
+
+    def _draw_common(self, layout):
+        layout.prop(self, "nonfinite")
+        col = layout.column(heading="Time")
+        col.prop(self, "use_sequence")
+        sub = col.column()
+        sub.active = self.use_sequence
+        sub.prop(self, "frame_offset")
+        sub.prop(self, "frame_mode")
+        layout.prop(self, "use_relative_path")
+
+
+def _remove_object(obj):
+    data = obj.data
+    bpy.data.objects.remove(obj)
+    if isinstance(data, bpy.types.Mesh) and data.users == 0:
+        bpy.data.meshes.remove(data)
+    elif isinstance(data, bpy.types.Volume) and data.users == 0:
+        bpy.data.volumes.remove(data)
+
+
+class VOLRAY_OT_import_raw(bpy.types.Operator, _ImportVolumeBase):
+    """Import a raw (.raw, .raw.gz), NRRD (.nhdr, .nrrd) or MetaImage (.mhd, .mha) volume as a VolRay box"""
+
+    bl_idname = "volray.import_raw"
+    bl_label = "Import Raw / NRRD / MetaImage (VolRay)"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filter_glob: StringProperty(default="*.raw;*.raw.gz;*.gz;*.nhdr;*.nrrd;*.mhd;*.mha", options={"HIDDEN"})
+    shape: IntVectorProperty(
+        name="Dimensions",
+        description="Voxel counts x, y, z of a raw file (x fastest in the file); all 0 = from the file name",
+        size=3, default=(0, 0, 0), soft_min=1,
+    )
+    dtype: EnumProperty(name="Voxel Type", description="Type of each voxel of a raw file", items=_DTYPE_ITEMS,
+                        default="AUTO")
+    byte_order: EnumProperty(name="Byte Order", description="Byte order of multi-byte voxels of a raw file",
+                             items=_BYTE_ORDER_ITEMS, default="AUTO")
+    header_bytes: IntProperty(
+        name="Header Bytes",
+        description="Bytes to skip before the voxels of a raw file (of the decompressed stream for .gz)",
+        default=0, soft_min=0,
+    )
+    spacing: FloatVectorProperty(
+        name="Spacing",
+        description="Voxel size x, y, z in scene units; all 0 = from the file name (1.0x1.0x2.5), else 1",
+        size=3, default=(0.0, 0.0, 0.0), soft_min=0.0, precision=4,
+    )
+    origin: FloatVectorProperty(
+        name="Origin",
+        description="Position of voxel (0, 0, 0)'s centre in the object's space",
+        size=3, default=(0.0, 0.0, 0.0), subtype="TRANSLATION",
+    )
+    hinted_path: StringProperty(options={"HIDDEN", "SKIP_SAVE"})
+
+    def check(self, context):
+        """Show what the selected file's name says (dimensions, type, spacing, byte order) in the side panel."""
+        from ..addon.io.raw import parse_raw_filename
+
+        if self.filepath == self.hinted_path:
+            return False
+        previous = parse_raw_filename(self.hinted_path) if self.hinted_path else None
+        hints = parse_raw_filename(self.filepath)
+        self.hinted_path = self.filepath
+
+        def untouched(current, auto, old):
+            return current == auto or (old is not None and current == old)
+
+        if untouched(tuple(self.shape), (0, 0, 0), previous and previous.shape):
+            self.shape = hints.shape or (0, 0, 0)
+        if untouched(self.dtype, "AUTO", previous and previous.dtype):
+            self.dtype = hints.dtype or "AUTO"
+        if untouched(self.byte_order, "AUTO", previous and previous.byte_order):
+            self.byte_order = hints.byte_order or "AUTO"
+        if untouched(tuple(round(v, 6) for v in self.spacing), (0.0, 0.0, 0.0), previous and previous.spacing):
+            self.spacing = hints.spacing or (0.0, 0.0, 0.0)
+        return True
+
+    def _read_kwargs(self, path: str) -> dict:
+        if path.lower().endswith(_HEADER_SUFFIXES):
+            return {}  # the header says everything; the raw fields do not apply
+        options = {"header_bytes": self.header_bytes, "origin": tuple(self.origin)}
+        if any(tuple(self.shape)):
+            options["shape"] = tuple(self.shape)
+        if self.dtype != "AUTO":
+            options["dtype"] = self.dtype
+        if self.byte_order != "AUTO":
+            options["byte_order"] = self.byte_order
+        if any(tuple(self.spacing)):
+            options["spacing"] = tuple(self.spacing)
+        return {"raw_options": options}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        col = layout.column()
+        col.active = not self.filepath.lower().endswith(_HEADER_SUFFIXES)
+        col.label(text="Raw Layout (headers say it for .nhdr / .mhd)")
+        col.prop(self, "shape")
+        col.prop(self, "dtype")
+        col.prop(self, "byte_order")
+        col.prop(self, "header_bytes")
+        col.prop(self, "spacing")
+        col.prop(self, "origin")
+        self._draw_common(layout)
+
+
+class VOLRAY_OT_import_vdb(bpy.types.Operator, _ImportVolumeBase):
+    """Import an OpenVDB file (.vdb) as a Blender Volume object rendered by VolRay"""
+
+    bl_idname = "volray.import_vdb"
+    bl_label = "Import OpenVDB (VolRay)"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filter_glob: StringProperty(default="*.vdb", options={"HIDDEN"})
+    grid: StringProperty(
+        name="Grid",
+        description="Name of the grid to render; empty = 'density', else the first float grid",
+        default="",
+    )
+    memory_budget_mib: IntProperty(
+        name="Memory Budget (MiB)",
+        description="Largest dense array the grid's active box may become",
+        default=2048, min=1,
+    )
+    downsample: BoolProperty(
+        name="Downsample Over Budget",
+        description="Average blocks of voxels (reported) when the dense box exceeds the budget, instead of refusing",
+        default=False,
+    )
+    use_sequence: BoolProperty(
+        name="Sequence",
+        description="Treat the file as one frame of a numbered sequence (smoke_0001.vdb ...): the file drawn "
+                    "follows the scene frame, and only that file is read",
+        default=True,
+    )
+
+    def _paths(self):
+        paths = super()._paths()
+        if self.use_sequence and len(paths) > 1:
+            return paths[:1]  # several frames of one sequence selected: one object follows them all
+        return paths
+
+    def _read_kwargs(self, path: str) -> dict:
+        return {"grid": self.grid or None, "memory_budget_bytes": self.memory_budget_mib * 1024 * 1024,
+                "downsample": self.downsample}
+
+    def execute(self, context):
+        if self.use_sequence:
+            from ..addon.io.sequence import find_sequence
+            from ..addon.io.errors import VolumeReadError
+
+            try:
+                self.use_sequence = len(find_sequence(bpy.path.abspath(self.filepath))) > 1
+            except VolumeReadError:
+                self.use_sequence = False  # no frame number, or no siblings: a single file
+        return super().execute(context)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        layout.prop(self, "grid")
+        layout.prop(self, "memory_budget_mib")
+        layout.prop(self, "downsample")
+        self._draw_common(layout)
+
+
+class VOLRAY_OT_import_volume(bpy.types.Operator, _ImportVolumeBase):
+    """Import any volume file VolRay reads, with every setting from the file (a raw file's layout from its name)"""
+
+    bl_idname = "volray.import_volume"
+    bl_label = "Import Volume (VolRay)"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filter_glob: StringProperty(default="*.nhdr;*.nrrd;*.mhd;*.mha;*.raw;*.raw.gz;*.vdb", options={"HIDDEN"})
+
+    def _read_kwargs(self, path: str) -> dict:
+        return {}
+
+    def draw(self, context):
+        self._draw_common(self.layout)
+
+
+class VOLRAY_OT_volume_use_volray(bpy.types.Operator):
+    """Render the selected Volume objects (imported VDB files, fluid caches) with VolRay, reading their files"""
+
+    bl_idname = "volray.volume_use_volray"
+    bl_label = "Render with VolRay"
+    bl_options = {"REGISTER", "UNDO"}
+
+    grid: StringProperty(
+        name="Grid",
+        description="Name of the grid to render; empty = 'density', else the first float grid",
+        default="",
+    )
+    nonfinite: EnumProperty(
+        name="NaN/Inf Values",
+        description="What replaces NaN and Inf voxels (they are counted and reported either way)",
+        items=_NONFINITE_ITEMS,
+        default="zero",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        if not any(obj.type == "VOLUME" for obj in _volume_targets(context)):
+            cls.poll_message_set("Select a Volume object (an imported .vdb or a baked fluid cache)")
+            return False
+        return True
+
+    def execute(self, context):
+        from ..addon.blender.importer import use_volray_for_volume_object
+
+        messages = []
+        targets = [obj for obj in _volume_targets(context) if obj.type == "VOLUME"]
+        # Each object's file is read before its settings change; a later failure restores the earlier ones.
+        snapshots = [(obj, _snapshot(obj.volray)) for obj in targets]
+        try:
+            for obj in targets:
+                messages += use_volray_for_volume_object(obj, grid=self.grid or None, nonfinite=self.nonfinite)
+        except (OSError, ValueError) as exc:
+            for obj, values in snapshots:
+                _restore(obj.volray, values)
+            self.report({"ERROR"}, f"VolRay: {exc}")
+            return {"CANCELLED"}
+        _report_all(self, messages)
+        return {"FINISHED"}
+
+
+_SNAPSHOT_KEYS = ("is_volume", "source_path", "read_options", "tf_json", "mode", "isovalue", "use_sequence",
+                  "frame_offset", "frame_mode")
+
+
+def _snapshot(settings) -> dict:
+    return {key: getattr(settings, key) for key in _SNAPSHOT_KEYS}
+
+
+def _restore(settings, values: dict):
+    for key, value in values.items():
+        setattr(settings, key, value)
+
+
+def _volume_targets(context):
+    selected = list(getattr(context, "selected_objects", None) or [])
+    active = getattr(context, "active_object", None) or getattr(context, "object", None)
+    if active is not None and active not in selected:
+        selected.append(active)
+    return selected
+
+
+class VOLRAY_FH_raw(bpy.types.FileHandler):
+    bl_idname = "VOLRAY_FH_raw"
+    bl_label = "VolRay volume (raw, NRRD, MetaImage)"
+    bl_import_operator = "volray.import_raw"
+    bl_file_extensions = ".raw;.nhdr;.nrrd;.mhd;.mha"
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == "VIEW_3D"
+
+
+class VOLRAY_FH_vdb(bpy.types.FileHandler):
+    bl_idname = "VOLRAY_FH_vdb"
+    bl_label = "VolRay OpenVDB"
+    bl_import_operator = "volray.import_vdb"
+    bl_file_extensions = ".vdb"
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == "VIEW_3D"
+
+
+def _menu_import(self, context):
+    self.layout.operator(VOLRAY_OT_import_raw.bl_idname, text="VolRay Volume (.raw, .nhdr, .mhd)")
+    self.layout.operator(VOLRAY_OT_import_vdb.bl_idname, text="VolRay OpenVDB (.vdb)")
+
+
+def _menu_object(self, context):
+    self.layout.operator(VOLRAY_OT_volume_use_volray.bl_idname, icon="VOLUME_DATA")
+
+
+_CLASSES = (VOLRAY_OT_import_raw, VOLRAY_OT_import_vdb, VOLRAY_OT_import_volume, VOLRAY_OT_volume_use_volray,
+            VOLRAY_FH_raw, VOLRAY_FH_vdb)
+
+
+def register():
+    for cls in _CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.TOPBAR_MT_file_import.append(_menu_import)
+    bpy.types.VIEW3D_MT_object.append(_menu_object)
+
+
+def unregister():
+    bpy.types.VIEW3D_MT_object.remove(_menu_object)
+    bpy.types.TOPBAR_MT_file_import.remove(_menu_import)
+    for cls in reversed(_CLASSES):
+        bpy.utils.unregister_class(cls)
