@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..addon.core.choices import RENDER_MODES
+
 __all__ = ["MODES", "MODE_FEATURES", "shader_key", "fragment_source", "get_shader", "free_shaders",
            "compiled_variants"]
 
@@ -17,14 +19,8 @@ _DIR = Path(__file__).resolve().parent
 _LIBS = ("ray_lib.glsl", "classify_lib.glsl", "composite_lib.glsl", "shading_lib.glsl", "march_common.glsl")
 
 #: Render modes: the march() source of each.
-MODES = {
-    "composite": "march_composite.glsl",
-    "mip": "march_extreme.glsl",
-    "minip": "march_extreme.glsl",
-    "average": "march_average.glsl",
-    "iso": "march_iso.glsl",
-    "fetch_only": "march_fetch.glsl",  # benchmark: the practical fetch limit, not a user mode
-}
+MODES = {mode.id: mode.march for mode in RENDER_MODES}
+MODES["fetch_only"] = "march_fetch.glsl"  # benchmark: the practical fetch limit, not a user mode
 #: Optional features per mode.
 _ALL_MODES = frozenset({"scene_depth"})  # rays end at opaque geometry (viewport overlay)
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}

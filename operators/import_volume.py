@@ -12,28 +12,14 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatVect
                        IntVectorProperty, StringProperty)
 from bpy_extras.io_utils import ImportHelper
 
-_NONFINITE_ITEMS = (
-    ("zero", "Zero", "Replace NaN and Inf voxels with 0"),
-    ("min", "Smallest Value", "Replace NaN and Inf voxels with the smallest finite value"),
-    ("none", "Keep", "Keep NaN and Inf voxels (they can blank whole rays); only count them"),
-)
-_DTYPE_ITEMS = (
-    ("AUTO", "From File Name", "The voxel type the file name gives (name_256x256x128_uint16.raw)"),
-    ("u8", "uint8", "Unsigned 8-bit integers"),
-    ("i8", "int8", "Signed 8-bit integers"),
-    ("u16", "uint16", "Unsigned 16-bit integers"),
-    ("i16", "int16", "Signed 16-bit integers"),
-    ("u32", "uint32", "Unsigned 32-bit integers"),
-    ("i32", "int32", "Signed 32-bit integers"),
-    ("f32", "float32", "32-bit floating point"),
-    ("f64", "float64", "64-bit floating point"),
-)
-_BYTE_ORDER_ITEMS = (
-    ("AUTO", "From File Name", "The byte order the file name gives (_be, _le ...), else little endian"),
-    ("little", "Little Endian", "Least significant byte first (x86, ARM; most files)"),
-    ("big", "Big Endian", "Most significant byte first (old workstations, some scanners)"),
-)
-from ..addon.blender.properties import FRAME_MODE_ITEMS as _FRAME_MODE_ITEMS  #noqa: E402 (one list for both)
+from ..addon.core.choices import BYTE_ORDERS, DTYPES, NONFINITE_FILLS, OBJECT_FRAME_MODES, enum_items
+
+_NONFINITE_ITEMS = enum_items(NONFINITE_FILLS)
+_DTYPE_ITEMS = (("AUTO", "From File Name", "The voxel type the file name gives (name_256x256x128_uint16.raw)"),
+                *enum_items(DTYPES))
+_BYTE_ORDER_ITEMS = (("AUTO", "From File Name", "The byte order the file name gives (_be, _le ...), else little endian"),
+                     *enum_items(BYTE_ORDERS))
+_FRAME_MODE_ITEMS = enum_items(OBJECT_FRAME_MODES)
 _HEADER_SUFFIXES = (".nhdr", ".nrrd", ".mhd", ".mha")
 
 

@@ -10,16 +10,12 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from ..addon.blender import tf_tree as tf_nodes
 from ..addon.core import tf_graph as tfe
+from ..addon.core.choices import AUTO_WINDOWS, TF_PRESETS, enum_items
 
-PRESET_ITEMS = (
-    ("ct_bone", "CT Bone", "Bone in CT (window -500 .. 1500 HU)"),
-    ("ct_soft_tissue", "CT Soft Tissue", "Soft tissue in CT (level 40, width 400 HU)"),
-    ("mri", "MRI", "Grayscale MRI over the data's 1-99 % range, background clear"),
-    ("grayscale_ramp", "Grayscale", "Grayscale with an opacity ramp over the data's 0.5-99.5 % range"),
-    ("smoke_density", "Smoke / Fire Density", "A physical medium: extinction proportional to density"),
-)
+PRESET_ITEMS = enum_items(TF_PRESETS)
 #: Presets whose window is the data's (the others carry their own window in Hounsfield units).
-DATA_WINDOW_PERCENTILES = {"mri": (1.0, 99.0), "grayscale_ramp": (0.5, 99.5), "smoke_density": None}
+DATA_WINDOW_PERCENTILES = {p.id: p.data_window for p in TF_PRESETS if p.data_window != ()}
+AUTO_WINDOW_PERCENTILES = {w.id: w.data_window for w in AUTO_WINDOWS}
 
 
 def target_tree(op, context):
@@ -100,9 +96,7 @@ class VOLRAY_OT_tf_auto_window(_TreeOperator, bpy.types.Operator):
     node_name: StringProperty(name="Node", description="Window node (default: the tree's)", default="",
                               options={"HIDDEN", "SKIP_SAVE"})
     range: EnumProperty(name="Range", description="Which data range the window takes",
-                        items=(("FULL", "Full Range", "Finite minimum to maximum"),
-                               ("P1", "1-99 %", "1st to 99th percentile"),
-                               ("P05", "0.5-99.5 %", "0.5th to 99.5th percentile")), default="P05")
+                        items=enum_items(AUTO_WINDOWS), default="P05")
 
     def execute(self, context):
         tree = self.tree_or_report(context)
@@ -117,7 +111,7 @@ class VOLRAY_OT_tf_auto_window(_TreeOperator, bpy.types.Operator):
             self.report({"ERROR"}, "VolRay: no volume bound: set the Volume Input's volume or select a VolRay volume")
             return {"CANCELLED"}
         try:
-            lo, hi = _data_window(obj, tf_nodes.AUTO_WINDOW_PERCENTILES[self.range])
+            lo, hi = _data_window(obj, AUTO_WINDOW_PERCENTILES[self.range])
         except (OSError, ValueError) as exc:
             self.report({"ERROR"}, f"VolRay: cannot read {obj.name}'s data: {exc}")
             return {"CANCELLED"}

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core import choices
 from ..core.camera import look_at, perspective_matrix
 
 __all__ = [
@@ -51,8 +52,8 @@ __all__ = [
     "write_exr",
 ]
 
-MODES = ("composite", "mip", "minip", "average", "iso")
-ENGINES = ("gpu", "reference")
+MODES = choices.ids(choices.RENDER_MODES)
+ENGINES = choices.ids(choices.ENGINES)
 #: Fixed views: direction from the volume's centre to the camera, and the camera's up vector (Blender: Z up,
 #: the front view looks along +Y, like the numpad views).
 CAMERA_VIEWS = {
@@ -253,21 +254,22 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     data.add_argument("--shape", metavar="X,Y,Z", type=lambda s: parse_triple(s, "--shape", int),
                       help="raw files: voxel counts along x, y, z (x fastest in the file)")
     data.add_argument("--dtype", metavar="T",
-                      help="raw files: voxel type (u8 i8 u16 i16 u32 i32 f32 f64, or uint16, float, ...)")
+                      help=f"raw files: voxel type ({' '.join(choices.ids(choices.DTYPES))}, or uint16, float, ...)")
     data.add_argument("--spacing", metavar="A,B,C", type=lambda s: parse_triple(s, "--spacing", float),
                       help="raw files: voxel size along x, y, z in world units (default 1,1,1)")
     data.add_argument("--header-bytes", metavar="N", type=int,
                       help="raw files: bytes to skip before the voxels (of the decompressed stream for .gz)")
-    data.add_argument("--byte-order", choices=("little", "big"), help="raw files: byte order (default little)")
+    data.add_argument("--byte-order", choices=choices.ids(choices.BYTE_ORDERS),
+                      help="raw files: byte order (default little)")
     look = parser.add_argument_group("look")
     look.add_argument("--tf", metavar="FILE|PRESET",
-                      help="transfer function: a volray-tf JSON file or a preset (ct_bone, ct_soft_tissue, mri, "
-                           "smoke_density, grayscale_ramp); default: a grayscale ramp over the data's 0.5-99.5%% "
+                      help="transfer function: a volray-tf JSON file or a preset "
+                           f"({', '.join(choices.ids(choices.TF_PRESETS))}); default: a grayscale ramp over the data's 0.5-99.5%% "
                            "range (of the sequence's first file, so every frame has the same TF)")
     look.add_argument("--window", metavar="MIN:MAX", type=parse_window,
                       help="window in data units: replaces the TF's domain (the TF's shape is stretched over it)")
     look.add_argument("--mode", choices=MODES, default="composite",
-                      help="composite (emission-absorption, default), mip, minip, average or iso (isosurface)")
+                      help="; ".join(f"{m.id}: {m.label.lower()}" for m in choices.RENDER_MODES) + " (default composite)")
     look.add_argument("--isovalue", type=float, metavar="V",
                       help="iso mode: surface value in data units (default: the middle of the TF's window)")
     look.add_argument("--step", type=float, default=0.5, metavar="VOXELS",

@@ -7,21 +7,10 @@ data is (re)loaded through the data cache on file load, undo and render.
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-MODE_ITEMS = (
-    ("composite", "Composite", "Emission-absorption integral with the transfer function"),
-    ("mip", "Maximum Intensity", "Colour of the largest value along each ray"),
-    ("minip", "Minimum Intensity", "Colour of the smallest value along each ray"),
-    ("average", "Average", "Colour of the mean value along each ray"),
-    ("iso", "Isosurface", "First surface where the value reaches the isovalue, shaded with a headlight"),
-)
+from ..core.choices import OBJECT_FRAME_MODES, RENDER_MODES, enum_items
 
-
-FRAME_MODE_ITEMS = (
-    ("extend", "Hold", "Hold the first file before the sequence and the last one after it"),
-    ("repeat", "Repeat", "Loop the sequence"),
-    ("ping_pong", "Ping-Pong", "Play the sequence forwards, then backwards"),
-    ("error", "Error", "Fail the render at a frame that has no file of its own (batch jobs that need every frame)"),
-)
+MODE_ITEMS = enum_items(RENDER_MODES)
+FRAME_MODE_ITEMS = enum_items(OBJECT_FRAME_MODES)
 
 
 def _is_tf_tree(_settings, tree):

@@ -20,6 +20,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, PointerProperty
 from nodeitems_utils import NodeCategory, NodeItem
 
 from ..core import tf_graph as tfe
+from ..core.choices import AUTO_WINDOWS, REF_UNITS, WINDOW_MODES, enum_items
 from ..core.colormaps import COLORMAPS
 
 TREE_IDNAME = "VolRayTransferFunctionTree"
@@ -357,8 +358,7 @@ class VolRayTFWindowNode(_TFNode, bpy.types.Node):
 
     error_message: _error_prop()
     mode: EnumProperty(name="Mode", description="How the window is given",
-                       items=(("MIN_MAX", "Min / Max", "Lowest and highest data value of the window"),
-                              ("LEVEL_WIDTH", "Level / Width", "Centre and width of the window (radiology)")),
+                       items=enum_items(WINDOW_MODES, upper=True),
                        default="MIN_MAX", update=_window_mode_changed)
     lo: FloatProperty(name="Min", description="Data value mapped to t = 0 (data units)", default=0.0,
                       update=_node_update)
@@ -398,13 +398,10 @@ def draw_window(layout, node):
     row.prop(node, "gamma")
     row.prop(node, "invert", toggle=True)
     row = layout.row(align=True)
-    for mode, text in AUTO_WINDOW_BUTTONS:
-        op = row.operator("volray.tf_auto_window", text=text)
-        op.tree_name, op.node_name, op.range = node.id_data.name, node.name, mode
+    for window in AUTO_WINDOWS:
+        op = row.operator("volray.tf_auto_window", text="Full" if window.id == "FULL" else window.label)
+        op.tree_name, op.node_name, op.range = node.id_data.name, node.name, window.id
 
-
-AUTO_WINDOW_BUTTONS = (("FULL", "Full"), ("P1", "1-99 %"), ("P05", "0.5-99.5 %"))
-AUTO_WINDOW_PERCENTILES = {"FULL": None, "P1": (1.0, 99.0), "P05": (0.5, 99.5)}
 
 COLORMAP_ITEMS = tuple((name, name.replace("_", " ").title(), f"Built-in colour map {name}") for name in COLORMAPS) + (
     ("CUSTOM", "Custom", "Blender colour ramp (its colours are linear RGB; its alpha is ignored)"),)
@@ -459,8 +456,7 @@ def draw_colormap(layout, node):
             layout.template_color_ramp(ramp_node, "color_ramp", expand=True)
 
 
-REF_UNIT_ITEMS = (("voxel", "Voxel", "L_ref in voxels of the volume's smallest spacing"),
-                  ("world", "World", "L_ref in world units"))
+REF_UNIT_ITEMS = enum_items(REF_UNITS)
 
 
 class VolRayTFOpacityNode(_TFNode, bpy.types.Node):

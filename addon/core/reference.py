@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .choices import RENDER_MODES, ids
 from .camera import pixel_rays, ray_box_intersect, safe_reciprocal, world_rays_to_texture
 from .segment_optics import composite_front_to_back, segment_opacity
 from .preintegration import preintegrated_lookup
@@ -59,7 +60,7 @@ __all__ = [
     "sample_trilinear_gradient",
 ]
 
-KNOWN_MODES = ("composite", "mip", "minip", "average", "iso")
+KNOWN_MODES = ids(RENDER_MODES)
 #: Points sampled per vectorised pass (bounds memory to some tens of MB).
 _BATCH_POINTS = 1 << 19
 #: Inverse Vandermonde matrix of the cubic through u = 0, 1/3, 2/3, 1 (coefficients a0..a3).

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import choices
 from .transfer_function import REF_UNITS, TransferFunction, TransferFunctionError
 from .windowing import level_width, window_from_level_width
 
@@ -77,7 +78,7 @@ NODE_SOCKETS = {
 NODE_LABELS = {VOLUME_INPUT: "Volume Input", WINDOW: "Window", COLORMAP: "Colour Map", OPACITY_NODE: "Opacity",
                GRADIENT_OPACITY: "Gradient Opacity", OUTPUT: "Output"}
 
-WINDOW_MODES = ("min_max", "level_width")
+WINDOW_MODES = choices.ids(choices.WINDOW_MODES)
 
 
 class TreeError(TransferFunctionError):

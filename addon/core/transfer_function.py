@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import colormaps
+from . import choices, colormaps
 from .colormaps import COLORMAPS
 from .windowing import window, window_from_level_width
 
@@ -52,7 +52,7 @@ DEFAULT_LUT_SIZE = 4096
 MAX_LUT_SIZE = 16384
 """Largest LUT: OpenGL 4.1+ guarantees ``GL_MAX_TEXTURE_SIZE >= 16384`` (Blender needs 4.3)."""
 
-REF_UNITS = ("world", "voxel")
+REF_UNITS = choices.ids(choices.REF_UNITS)
 
 LUT_KINK_ERROR = 2.5e-4
 """Error bound ``lut_size`` sizes the table for, at the kinks of the piecewise-linear TF."""
@@ -796,13 +796,15 @@ def _grayscale_ramp(domain):
     return TransferFunction(domain=domain or (0.0, 1.0), opacity_points=((0.0, 0.0), (1.0, 1.0)), colormap="grayscale")
 
 
-PRESETS = {
+_PRESET_BUILDERS = {
     "ct_bone": _ct_bone,
     "ct_soft_tissue": _ct_soft_tissue,
     "mri": _mri,
     "smoke_density": _smoke_density,
     "grayscale_ramp": _grayscale_ramp,
 }
+# In the order of the one preset table (choices.TF_PRESETS); a preset there without a builder fails at import.
+PRESETS = {name: _PRESET_BUILDERS[name] for name in choices.ids(choices.TF_PRESETS)}
 """Preset builders, ``name -> f(domain or None) -> TransferFunction``; use ``preset(name, domain)``."""
 
 

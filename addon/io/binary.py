@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.choices import DTYPES
 from .errors import VolumeReadError
 
 __all__ = [
@@ -33,16 +34,7 @@ __all__ = [
 ]
 
 # VolRay's canonical voxel types and their numpy codes; readers map their format's names onto these keys.
-CANONICAL_DTYPES = {
-    "u8": "u1",
-    "i8": "i1",
-    "u16": "u2",
-    "i16": "i2",
-    "u32": "u4",
-    "i32": "i4",
-    "f32": "f4",
-    "f64": "f8",
-}
+CANONICAL_DTYPES = {dtype.id: dtype.numpy for dtype in DTYPES}
 COMPRESSIONS = (None, "gzip", "zlib", "bz2")
 
 # Decompressed bytes per step: large enough to amortise Python overhead, small enough to be noise in peak memory

@@ -20,11 +20,13 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..core import choices
+from ..core.choices import ids
 from .errors import VolumeReadError
 
 __all__ = ["FRAME_MODES", "Sequence", "find_sequence", "frame_path"]
 
-FRAME_MODES = ("extend", "clip", "repeat", "ping_pong", "error")
+FRAME_MODES = ids(choices.FRAME_MODES)
 
 _HASHES = re.compile(r"#+")
 _PRINTF = re.compile(r"%(0?)(\d*)d")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ..core.choices import OBJECT_FRAME_MODES, ids
 from .errors import VolumeReadError
 from .sequence import Sequence, find_sequence, frame_path
 
@@ -22,7 +23,7 @@ __all__ = ["FRAME_MODES", "blender_volume_sequence", "frame_file", "from_blender
 
 #: Frame modes an object can use (``'clip'``, which shows nothing outside the files, needs the renderer to skip
 #: an object, which it cannot yet; :func:`from_blender_volume` maps Blender's CLIP to ``'extend'`` and says so).
-FRAME_MODES = ("extend", "repeat", "ping_pong", "error")
+FRAME_MODES = ids(OBJECT_FRAME_MODES)
 _BLENDER_MODES = {"extend": "EXTEND", "repeat": "REPEAT", "ping_pong": "PING_PONG", "error": "EXTEND"}
 
 # (path or pattern, folder mtime) -> Sequence: redraws do not list the folder again until a file is added or
