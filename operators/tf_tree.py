@@ -11,6 +11,7 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 from ..addon.blender import tf_tree as tf_nodes
 from ..addon.core import tf_graph as tfe
 from ..addon.core.choices import AUTO_WINDOWS, TF_PRESETS, enum_items
+from ..addon.io import tf_json
 
 PRESET_ITEMS = enum_items(TF_PRESETS)
 #: Presets whose window is the data's (the others carry their own window in Hounsfield units).
@@ -192,7 +193,7 @@ class VOLRAY_OT_tf_save_json(_TreeOperator, bpy.types.Operator, ExportHelper):
         if tree is None:
             return {"CANCELLED"}
         try:
-            transfer_function.save_json(tf_nodes.tree_tf(tree), self.filepath)
+            tf_json.save_json(tf_nodes.tree_tf(tree), self.filepath)
         except transfer_function.TransferFunctionError as exc:
             self.report({"ERROR"}, f"VolRay: the tree cannot be saved: {exc}")
             return {"CANCELLED"}
@@ -247,7 +248,7 @@ class VOLRAY_OT_tf_load_json(_LoadOperator, bpy.types.Operator):
     def load(self, path):
         from ..addon.core import transfer_function
 
-        return transfer_function.load_json(path), ()
+        return tf_json.load_json(path), ()
 
 
 _UNIT_DISTANCE = dict(name="Opacity Unit Distance", description="Distance, in world units, the file's opacities "

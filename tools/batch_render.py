@@ -28,6 +28,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from volray.addon import batch
+from volray.addon.io import tf_json
 
 
 class FrameAbandoned(RuntimeError):
@@ -174,7 +175,7 @@ def _load_tf(args, volume):
         return tfm.preset("grayscale_ramp", domain=domain)
     if Path(spec).is_file():
         try:
-            tf = tfm.load_json(spec)
+            tf = tf_json.load_json(spec)
         except (OSError, ValueError) as exc:
             raise InputError(f"cannot use the transfer function file {spec}: {exc}") from None
         if args.window:
@@ -252,7 +253,7 @@ def plan_job(args) -> BatchJob:
     corners = batch.box_corners(volume.texture_to_object).tolist()
     return BatchJob(
         volume=str(first),
-        read_options=options, sequence=sequence, tf_json=tfm.to_json(tf), tf_hash=tf.content_hash(),
+        read_options=options, sequence=sequence, tf_json=tf_json.to_json(tf), tf_hash=tf.content_hash(),
         mode=args.mode, isovalue=float(isovalue), step=float(args.step), width=size[0], height=size[1],
         camera=None if args.camera_from else str(args.camera),
         camera_from=str(Path(args.camera_from).absolute()) if args.camera_from else None,
@@ -415,7 +416,7 @@ class FrameRenderer:
         texture_to_world = matrix_world @ volume.texture_to_object
         voxel = scene_volumes.world_voxel_length(matrix_world, volume.index_to_object)
         # The GPU's own table: same bake, looked up in float64 (Lut.lookup is the texture lookup).
-        lut = transfer_function.from_json(self.job.tf_json).bake(voxel_size=voxel)
+        lut = tf_json.from_json(self.job.tf_json).bake(voxel_size=voxel)
         record.setup_seconds = time.perf_counter() - setup_start
         cast_start = time.perf_counter()
         rgba, info = reference.render_reference(volume.array, texture_to_world, lut.lookup, view, projection,

@@ -11,6 +11,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from volray.addon.io import tf_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,7 +30,7 @@ def load_tf(spec: str):
 
     if spec in transfer_function.PRESETS:
         return transfer_function.preset(spec)
-    return transfer_function.load_json(spec)
+    return tf_json.load_json(spec)
 
 
 def build_scene(bpy, volray, sample: Path, size: int, tf):
@@ -39,7 +40,7 @@ def build_scene(bpy, volray, sample: Path, size: int, tf):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     obj = objects.create_volume_object(scene.collection, "Phantom", str(sample), {},
-                                       tf_json=transfer_function.to_json(tf))
+                                       tf_json=tf_json.to_json(tf))
     obj.volray.shading = True
     centre, radius = _bounds_sphere(obj)
     cam_data = bpy.data.cameras.new("Camera")

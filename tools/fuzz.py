@@ -37,6 +37,7 @@ from volray.addon.io import paraview_slicer
 from volray.addon.core import transfer_function as tfm
 from volray.addon.io import metaimage, nrrd, raw
 from volray.addon.io.errors import VolumeReadError
+from volray.addon.io import tf_json
 
 # -- value strategies ------------------------------------------------------------------------------------------
 
@@ -297,7 +298,7 @@ def tf_json_texts(draw):
     if kind == 1:
         depth = draw(st.integers(1, 100000))
         return "[" * depth + "]" * draw(st.sampled_from([0, depth]))
-    doc = json.loads(tfm.to_json(tfm.preset(draw(st.sampled_from(sorted(tfm.PRESETS))))))
+    doc = json.loads(tf_json.to_json(tfm.preset(draw(st.sampled_from(sorted(tfm.PRESETS))))))
     for key in draw(st.lists(st.sampled_from(sorted(_TF_FIELDS)), max_size=4, unique=True)):
         if draw(st.integers(0, 4)) == 0:
             doc.pop(key, None)
@@ -312,10 +313,10 @@ def tf_json_texts(draw):
 
 def check_tf_json(text: str) -> None:
     try:
-        tf = tfm.from_json(text)
+        tf = tf_json.from_json(text)
     except tfm.TransferFunctionError:
         return False
-    assert tfm.from_json(tfm.to_json(tf)) == tf
+    assert tf_json.from_json(tf_json.to_json(tf)) == tf
     try:
         lut = tf.bake(size=16)
     except tfm.TransferFunctionError:  # e.g. a ref_length so small the extinction overflows float32: said so

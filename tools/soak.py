@@ -38,6 +38,7 @@ if str(ROOT) not in sys.path:
 import bpy
 
 from tools.volray_dev import registered_extension, unregister_extension
+from volray.addon.io import tf_json
 
 #: Bounds the soak (and the test) hold VolRay to.
 RSS_GROWTH_MIB = 30.0  # after warm-up, over the steady frames
@@ -140,13 +141,13 @@ def write_volume(folder: Path, name: str = "blob", seed: int = 0) -> Path:
     return header
 
 
-def tf_json(k: int) -> str:
+def tf_text(k: int) -> str:
     """The k-th of an unbounded family of TFs (a new content hash for every k)."""
     from volray.addon.core import transfer_function as tfm
 
     tf = tfm.TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (0.4, 0.0), (1.0, 0.5 + 0.001 * k)),
                               colormap=("viridis", "magma", "grayscale")[k % 3], ref_length=0.2, ref_unit="world")
-    return tfm.to_json(tf)
+    return tf_json.to_json(tf)
 
 
 def build_scene(folder: Path, size: int = 64):
@@ -156,7 +157,7 @@ def build_scene(folder: Path, size: int = 64):
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
-    obj = objects.create_volume_object(scene.collection, "Blob", str(write_volume(folder)), {}, tf_json=tf_json(0))
+    obj = objects.create_volume_object(scene.collection, "Blob", str(write_volume(folder)), {}, tf_json=tf_text(0))
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(cam)
     scene.camera = cam
@@ -225,9 +226,9 @@ def render_frames(count: int, folder: Path, phase: str = "steady", tf_every: int
             path = write_volume(folder, name=name, seed=frame)
             bpy.data.objects.remove(obj)  # the object is deleted; another volume is drawn from now on
             obj = objects.create_volume_object(bpy.context.scene.collection, "Blob", str(path), {},
-                                               tf_json=tf_json(frame), mode=mode)
+                                               tf_json=tf_text(frame), mode=mode)
         if tf_every and frame % tf_every == 0:
-            obj.volray.tf_json = tf_json(frame // tf_every)
+            obj.volray.tf_json = tf_text(frame // tf_every)
         if mode_every and frame % mode_every == 0:
             mode = obj.volray.mode = MODES[(frame // mode_every) % len(MODES)]
         seconds, error = render()

@@ -14,6 +14,7 @@ import numpy as np
 from ..render import resource_cache
 from ..core.camera import as_matrix
 from ..render.params import MarchSettings
+from ..io import tf_json
 
 
 class SceneVolumeError(RuntimeError):
@@ -75,7 +76,7 @@ def object_tf(obj, volume, key=None):
         return _default_tf(volume, key)
     try:
         # Parsed once per distinct text, not at every redraw (the TF object memoises its hash too).
-        return resource_cache.cached("tf_json", text, lambda: transfer_function.from_json(text))
+        return resource_cache.cached("tf_json", text, lambda: tf_json.from_json(text))
     except ValueError as exc:
         raise SceneVolumeError(f"{obj.name}: its VolRay transfer function is invalid ({exc}); "
                                "reset it from a preset") from exc

@@ -24,6 +24,7 @@ from .colormaps import COLORMAPS
 from .windowing import window, window_from_level_width
 
 __all__ = [
+    "as_dict",
     "ALPHA_MAX",
     "DEFAULT_LUT_SIZE",
     "LUT_KINK_ERROR",
@@ -34,12 +35,8 @@ __all__ = [
     "TransferFunction",
     "TransferFunctionError",
     "extinction_from_opacity",
-    "from_json",
-    "load_json",
     "opacity_from_extinction",
     "preset",
-    "save_json",
-    "to_json",
 ]
 
 ALPHA_MAX = 1.0 - 1e-12
@@ -564,10 +561,15 @@ class Lut:
         return rgba[..., :3], rgba[..., 3]
 
 
-# -- JSON ------------------------------------------------------------------------------------
+# -- canonical description (the hash's identity; io/tf_json.py writes and reads it as text) -----------------
 
 
-def _to_dict(tf):
+def as_dict(tf):
+    """The TF as plain values in the ``volray-tf`` document layout (docs/TF_JSON.md), keys in file order.
+
+    >>> as_dict(TransferFunction())["format"], as_dict(TransferFunction())["version"]
+    ('volray-tf', 1)
+    """
     version = 2 if tf.gradient_opacity_points is not None else 1  # the oldest version that holds the TF
     d = {"format": FORMAT_NAME, "version": version, "domain": list(tf.domain), "gamma": tf.gamma}
     d["invert"] = tf.invert
@@ -584,162 +586,7 @@ def _to_dict(tf):
 
 
 def _canonical_json(tf):
-    return json.dumps(_to_dict(tf), sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def to_json(tf, compact=False):
-    """Serialise a TF to the ``volray-tf`` JSON format (docs/TF_JSON.md).
-
-    Floats are written with ``repr``, so ``from_json(to_json(tf)) == tf`` exactly. The default
-    layout puts one key, and one control point, per line (readable, diff-friendly); ``compact``
-    gives a single line.
-
-    >>> print(to_json(TransferFunction(opacity_points=((0.0, 0.0), (1.0, 0.5)))))
-    {
-      "format": "volray-tf",
-      "version": 1,
-      "domain": [0.0, 1.0],
-      "gamma": 1.0,
-      "invert": false,
-      "colormap": "grayscale",
-      "opacity_points": [
-        [0.0, 0.0],
-        [1.0, 0.5]
-      ],
-      "ref_length": 1.0,
-      "ref_unit": "voxel"
-    }
-    """
-    doc = _to_dict(tf)
-    if compact:
-        return json.dumps(doc, allow_nan=False)
-    lines = []
-    for key, value in doc.items():
-        if key.endswith("_points"):
-            text = "[\n" + ",\n".join(f"    {json.dumps(p, allow_nan=False)}" for p in value) + "\n  ]"
-        else:
-            text = json.dumps(value, allow_nan=False)
-        lines.append(f"  {json.dumps(key)}: {text}")
-    return "{\n" + ",\n".join(lines) + "\n}"
-
-
-_REQUIRED_KEYS = ("format", "version", "domain", "gamma", "invert", "opacity_points", "ref_length", "ref_unit")
-_KNOWN_KEYS = (*_REQUIRED_KEYS, "colormap", "color_points", "gradient_opacity_points")
-_KEYS_SINCE_VERSION = {"gradient_opacity_points": 2}
-
-
-def _reject_constant(name):
-    raise TransferFunctionError(f"{name} is not allowed (numbers must be finite)")
-
-
-def _parse_document(text, source):
-    if not isinstance(text, str):
-        raise TransferFunctionError(f"{source}: expected JSON text (str), got {type(text).__name__}")
-    try:
-        doc = json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as exc:
-        raise TransferFunctionError(
-            f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"
-        ) from exc
-    except TransferFunctionError:  # NaN / Infinity, refused by _reject_constant
-        raise
-    except ValueError as exc:  # an integer of more than 4300 digits (Python's int limit)
-        raise TransferFunctionError(f"{source}: not a usable TF JSON: {exc}") from None
-    except RecursionError:  # arrays or objects nested thousands deep
-        raise TransferFunctionError(f"{source}: not a usable TF JSON: nested too deeply") from None
-    if not isinstance(doc, dict):
-        raise TransferFunctionError(f"{source}: the top level must be a JSON object, got {type(doc).__name__}")
-    return doc
-
-
-def _check_header(doc):
-    missing = [k for k in _REQUIRED_KEYS if k not in doc]
-    if missing:
-        raise TransferFunctionError(f"missing key(s): {', '.join(missing)}")
-    unknown = sorted(set(doc) - set(_KNOWN_KEYS))
-    if unknown:
-        raise TransferFunctionError(f"unknown key(s): {', '.join(unknown)}; known keys: {', '.join(_KNOWN_KEYS)}")
-    if doc["format"] != FORMAT_NAME:
-        raise TransferFunctionError(f"format: expected {FORMAT_NAME!r}, got {doc['format']!r}")
-    version = doc["version"]
-    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
-        raise TransferFunctionError(f"version: expected a positive integer, got {version!r}")
-    if version > FORMAT_VERSION:
-        raise TransferFunctionError(
-            f"version: the file has version {version}, written by a newer VolRay; this one reads "
-            f"versions 1 to {FORMAT_VERSION}: update VolRay"
-        )
-    for key, since in _KEYS_SINCE_VERSION.items():
-        if key in doc and version < since:
-            raise TransferFunctionError(f"{key}: needs version {since} or later, but the file says version {version}")
-    if doc.get("colormap") is None and doc.get("color_points") is None:
-        raise TransferFunctionError("missing key: one of colormap or color_points")
-    for key in ("colormap", "ref_unit"):
-        if key in doc and doc[key] is not None and not isinstance(doc[key], str):
-            raise TransferFunctionError(f"{key}: expected a string, got {doc[key]!r}")
-
-
-def from_json(text, source="<string>"):
-    """Read a TF from ``volray-tf`` JSON text (docs/TF_JSON.md).
-
-    Parameters
-    ----------
-    text : str
-        The JSON document.
-    source : str, optional
-        Where it came from (a path), used in error messages.
-
-    Returns
-    -------
-    TransferFunction
-
-    Raises
-    ------
-    TransferFunctionError
-        If the text is not JSON, a key is missing, unknown or of the wrong type, a value is
-        invalid, or the version is newer than this VolRay reads; the message names the key.
-
-    Examples
-    --------
-    >>> from_json(to_json(TransferFunction(gamma=0.5))).gamma
-    0.5
-    >>> from_json('{"format": "volray-tf", "version": 1}')  # doctest: +ELLIPSIS
-    Traceback (most recent call last):
-    ...
-    volray.addon.core.transfer_function.TransferFunctionError: <string>: missing key(s): domain, gamma, invert, ...
-    """
-    doc = _parse_document(text, source)
-    try:
-        _check_header(doc)
-        fields = {k: v for k, v in doc.items() if k not in ("format", "version")}
-        return TransferFunction(**fields)
-    except TransferFunctionError as exc:
-        raise TransferFunctionError(f"{source}: {exc}") from exc
-
-
-def save_json(tf, path):
-    """Write a TF to ``path`` as ``volray-tf`` JSON (UTF-8, trailing newline).
-
-    >>> import tempfile, os
-    >>> path = os.path.join(tempfile.mkdtemp(), "tf.json")
-    >>> save_json(TransferFunction(), path); load_json(path) == TransferFunction()
-    True
-    """
-    Path(path).write_text(to_json(tf) + "\n", encoding="utf-8")
-
-
-def load_json(path):
-    """Read a TF from a ``volray-tf`` JSON file; errors name the file (see ``from_json``).
-
-    >>> import tempfile, os
-    >>> path = os.path.join(tempfile.mkdtemp(), "tf.json")
-    >>> _ = Path(path).write_text("[1, 2]")
-    >>> load_json(path)  # doctest: +ELLIPSIS
-    Traceback (most recent call last):
-    ...
-    volray.addon.core.transfer_function.TransferFunctionError: ...tf.json: the top level must be a JSON object, got list
-    """
-    return from_json(Path(path).read_text(encoding="utf-8"), source=str(path))
+    return json.dumps(as_dict(tf), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 # -- presets ---------------------------------------------------------------------------------

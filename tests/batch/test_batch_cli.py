@@ -23,6 +23,7 @@ import bpy  # noqa: E402 (the tier conftest fails without it)
 ROOT = Path(__file__).resolve().parents[2]
 from volray.addon import batch
 from volray.addon.core import transfer_function as tfm
+from volray.addon.io import tf_json
 
 SHAPE = (24, 20, 16)  # x, y, z
 RAW = ["--shape", "24,20,16", "--dtype", "f32", "--spacing", "1,1,1.5"]
@@ -61,7 +62,7 @@ def data(tmp_path_factory):
         (folder / f"bad_{frame:04d}.raw").write_bytes(body[:1000] if frame == 2 else body)
     tf = tfm.TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (0.35, 0.0), (0.7, 0.15), (1.0, 0.4)),
                               colormap="viridis", ref_length=1.0, ref_unit="voxel")
-    tfm.save_json(tf, folder / "tf.json")
+    tf_json.save_json(tf, folder / "tf.json")
     return {"folder": folder, "volume": folder / "smooth.raw.gz", "tf": folder / "tf.json", "tf_obj": tf}
 
 
@@ -93,7 +94,7 @@ def test_exr_channels_types_and_metadata(data, baseline):
     assert np.all(channels["Z"][channels["Z"] < 1e9] > 0)
     assert header["volray.version"] == batch.volray_version()
     assert header["volray.tf_hash"] == data["tf_obj"].content_hash()
-    assert tfm.from_json(header["volray.tf"]) == data["tf_obj"]
+    assert tf_json.from_json(header["volray.tf"]) == data["tf_obj"]
     assert header["volray.blender"] == bpy.app.version_string
     assert (header["volray.engine"], header["volray.mode"], header["volray.step_voxels"], header["volray.frame"]) == \
            ("gpu", "composite", "0.5", "2")
@@ -256,7 +257,7 @@ def _blend_scene(volray, data, folder: Path) -> Path:
     scene = bpy.context.scene
     objects.create_volume_object(scene.collection, "Smooth", str(data["volume"]),
                                  {"raw_options": {"shape": list(SHAPE), "dtype": "f32", "spacing": [1, 1, 1.5]}},
-                                 tf_json=tfm.to_json(data["tf_obj"]))
+                                 tf_json=tf_json.to_json(data["tf_obj"]))
     camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(camera)
     scene.camera = camera

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
+from volray.addon.io import tf_json
 
 CHAT = (0.9, 0.5, 0.25)
 ALPHA_REF = 0.3  # per L_ref = 1 world unit
@@ -32,7 +33,7 @@ def uniform_tf_json():
 
     tf = tfm.TransferFunction(domain=(0.0, 2.0), opacity_points=((0.0, ALPHA_REF),),
                               color_points=((0.0, *CHAT),), ref_length=1.0, ref_unit="world")
-    return tfm.to_json(tf)
+    return tf_json.to_json(tf)
 
 
 def read_exr_rgba(path):

@@ -23,6 +23,7 @@ import bpy  # noqa: E402 (the tier conftest fails without it)
 ROOT = Path(__file__).resolve().parents[2]
 
 import reader_samples as rs  # noqa: E402
+from volray.addon.io import tf_json
 
 W, H = 40, 32
 DATABLOCKS = ("objects", "meshes", "volumes", "images", "materials", "node_groups", "textures", "collections",
@@ -38,7 +39,7 @@ def ramp_tf_json(hi=4.0):
 
     tf = tfm.TransferFunction(domain=(0.0, hi), opacity_points=((0.0, 0.0), (1.0, 0.9)),
                               color_points=((0.0, 0.9, 0.6, 0.3),), ref_length=1.0, ref_unit="world")
-    return tfm.to_json(tf)
+    return tf_json.to_json(tf)
 
 
 def add_camera(target, distance=6.0):

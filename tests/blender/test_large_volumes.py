@@ -8,6 +8,7 @@ import pytest
 from scenes import smooth_random_volume, smooth_tf
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
+from volray.addon.io import tf_json
 
 
 def write_volume(folder, array):
@@ -26,7 +27,7 @@ def scene_with_volume(tmp_path, mode="composite"):
 
     scene = bpy.context.scene
     path = write_volume(tmp_path, smooth_random_volume())
-    obj = objects.create_volume_object(scene.collection, "Big", str(path), {}, tf_json=tfm.to_json(smooth_tf()))
+    obj = objects.create_volume_object(scene.collection, "Big", str(path), {}, tf_json=tf_json.to_json(smooth_tf()))
     obj.volray.mode = mode
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     cam.location = (3.0, -3.2, 2.4)

@@ -129,7 +129,7 @@ def test_deleted_object_texture_leaves_the_cache(volray, tmp_path):
     assert soak.render()[1] == ""
     bpy.data.objects.remove(obj)
     other = soak.write_volume(tmp_path, name="other", seed=5)
-    objects.create_volume_object(bpy.context.scene.collection, "Other", str(other), {}, tf_json=soak.tf_json(1))
+    objects.create_volume_object(bpy.context.scene.collection, "Other", str(other), {}, tf_json=soak.tf_text(1))
     for _ in range(resource_cache.MAX_PER_KIND + 1):  # "over time": more frames than any cache keeps entries
         assert soak.render()[1] == ""
     assert resource_cache.stats()["volumes"] == 1
@@ -147,6 +147,6 @@ def test_deleted_object_texture_ages_out_of_the_volume_lru(volray, tmp_path, mon
     monkeypatch.setattr(resource_cache, "MAX_VOLUME_BYTES", 1)  # one volume's worth: the LRU keeps only the last drawn
     bpy.data.objects.remove(obj)
     other = soak.write_volume(tmp_path, name="other", seed=5)
-    objects.create_volume_object(bpy.context.scene.collection, "Other", str(other), {}, tf_json=soak.tf_json(1))
+    objects.create_volume_object(bpy.context.scene.collection, "Other", str(other), {}, tf_json=soak.tf_text(1))
     assert soak.render()[1] == ""
     assert resource_cache.stats()["volumes"] == 1 and not old_keys & set(resource_cache._volumes)

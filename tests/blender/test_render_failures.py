@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
+from volray.addon.io import tf_json
 
 SIZE = 32
 
@@ -32,7 +33,7 @@ def scene(volray, tmp_path):
     tf = tfm.TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.1), (1.0, 0.9)), colormap="viridis",
                               ref_length=0.2, ref_unit="world")
     scn = bpy.context.scene
-    objects.create_volume_object(scn.collection, "Vol", str(header), {}, tf_json=tfm.to_json(tf))
+    objects.create_volume_object(scn.collection, "Vol", str(header), {}, tf_json=tf_json.to_json(tf))
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scn.collection.objects.link(cam)
     scn.camera = cam

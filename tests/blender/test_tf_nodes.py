@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
+from volray.addon.io import tf_json
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -262,7 +263,7 @@ def test_saved_blend_reopens_with_the_same_tf_in_a_new_process(tree, tmp_path):
     tf_nodes.set_curve_points(tree.nodes["Opacity"].mapping, [(0.0, 0.0), (0.3, 0.7), (1.0, 0.2)])
     tree.nodes["Colour Map"].colormap = "CUSTOM"
     tf_nodes.set_ramp_points(tree.nodes["Colour Map"].ramp, ((0.1, 0.2, 0.3, 0.4), (0.9, 0.9, 0.8, 0.1)))
-    expected = transfer_function.to_json(tf_nodes.tree_tf(tree))
+    expected = tf_json.to_json(tf_nodes.tree_tf(tree))
     blend = tmp_path / "scene.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     code = (f"import sys; sys.path.insert(0, {str(ROOT)!r})\n"
@@ -270,8 +271,8 @@ def test_saved_blend_reopens_with_the_same_tf_in_a_new_process(tree, tmp_path):
             "from tools.volray_dev import registered_extension\n"
             "registered_extension()\n"
             f"bpy.ops.wm.open_mainfile(filepath={str(blend)!r})\n"
-            "from volray.addon.blender import tf_tree as tf_nodes\nfrom volray.addon.core import transfer_function\n"
-            "print('TF=' + transfer_function.to_json(tf_nodes.tree_tf(bpy.data.objects['Vol'].volray.tf_tree), "
+            "from volray.addon.blender import tf_tree as tf_nodes\nfrom volray.addon.io import tf_json\n"
+            "print('TF=' + tf_json.to_json(tf_nodes.tree_tf(bpy.data.objects['Vol'].volray.tf_tree), "
             "compact=True))\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     line = [x for x in result.stdout.splitlines() if x.startswith("TF=")]
@@ -287,7 +288,7 @@ def test_json_round_trip_through_the_operators(tree, tmp_path):
     tf = tf_nodes.tree_tf(tree)
     path = tmp_path / "bone.json"
     assert bpy.ops.volray.tf_save_json(filepath=str(path)) == {"FINISHED"}
-    assert transfer_function.load_json(path) == tf
+    assert tf_json.load_json(path) == tf
     other = tf_nodes.new_default_tree("Other")
     assert bpy.ops.volray.tf_load_json(filepath=str(path), tree_name=other.name) == {"FINISHED"}
     assert tf_nodes.tree_tf(other) == tf

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
+from volray.addon.io import tf_json
 
 SIZE = 40
 
@@ -47,10 +48,10 @@ def write_volume(folder, name="blob"):
     return path
 
 
-def tf_json(peak, colormap="viridis"):
+def tf_text(peak, colormap="viridis"):
     from volray.addon.core import transfer_function as tfm
 
-    return tfm.to_json(tfm.TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (1.0, peak)),
+    return tf_json.to_json(tfm.TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (1.0, peak)),
                                             colormap=colormap, ref_length=0.2, ref_unit="world"))
 
 
@@ -111,7 +112,7 @@ def test_undo_redo_an_import_restores_scene_and_image(volray, tmp_path):
     path = write_volume(tmp_path)
     assert bpy.ops.volray.import_raw(filepath=str(path), use_relative_path=False) == {"FINISHED"}
     obj = bpy.data.objects["blob"]
-    obj.volray.tf_json = tf_json(0.8)
+    obj.volray.tf_json = tf_text(0.8)
     push("imported")
     imported = render_exr(tmp_path / "imported.exr")
     assert imported[..., 3].max() > 0.2
@@ -131,10 +132,10 @@ def test_undo_redo_tf_edits_restore_tf_and_image(volray, tmp_path):
 
     setup_camera()
     obj = objects.create_volume_object(bpy.context.scene.collection, "Vol", str(write_volume(tmp_path)), {},
-                                       tf_json=tf_json(0.3))
+                                       tf_json=tf_text(0.3))
     push("tf A")
     image_a = render_array()
-    obj.volray.tf_json = tf_json(0.9, "magma")
+    obj.volray.tf_json = tf_text(0.9, "magma")
     push("tf B")
     image_b = render_array()
     obj.volray.mode = "mip"
@@ -184,7 +185,7 @@ def test_undo_of_a_delete_brings_the_volume_back(volray, tmp_path):
 
     setup_camera()
     obj = objects.create_volume_object(bpy.context.scene.collection, "Vol", str(write_volume(tmp_path)), {},
-                                       tf_json=tf_json(0.6))
+                                       tf_json=tf_text(0.6))
     push("made")
     image = render_array()
     bpy.data.objects.remove(obj)

@@ -10,6 +10,7 @@ from volray.addon.core import tf_graph as tfe
 from volray.addon.core import transfer_function as tfm
 from volray.addon.core.tf_graph import ColormapParams, GradientOpacityParams, LinkSpec, NodeSpec, OpacityParams, TreeError, TreeSpec, VolumeInputParams, WindowParams
 from volray.addon.core.transfer_function import TransferFunction
+from volray.addon.io import tf_json
 
 VALUES = np.linspace(-50.0, 150.0, 401)
 
@@ -199,15 +200,15 @@ def test_simplify_points_keeps_corners_only():
 
 def test_json_version_1_without_gradient_and_2_with():
     plain = TransferFunction()
-    assert json.loads(tfm.to_json(plain))["version"] == 1
+    assert json.loads(tf_json.to_json(plain))["version"] == 1
     graded = TransferFunction(gradient_opacity_points=((0.0, 0.0), (10.0, 1.0)))
-    doc = json.loads(tfm.to_json(graded))
+    doc = json.loads(tf_json.to_json(graded))
     assert doc["version"] == 2 and doc["gradient_opacity_points"] == [[0.0, 0.0], [10.0, 1.0]]
-    assert tfm.from_json(tfm.to_json(graded)) == graded
+    assert tf_json.from_json(tf_json.to_json(graded)) == graded
     assert graded.content_hash() != plain.content_hash()
     doc["version"] = 1
     with pytest.raises(tfm.TransferFunctionError, match="gradient_opacity_points: needs version 2"):
-        tfm.from_json(json.dumps(doc))
+        tf_json.from_json(json.dumps(doc))
 
 
 def test_gradient_points_validated():

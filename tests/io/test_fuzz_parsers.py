@@ -20,6 +20,7 @@ from volray.addon.core import transfer_function as tfm
 from volray.addon.io import metaimage, nrrd, raw
 from volray.addon.io.errors import VolumeReadError
 from tools import fuzz
+from volray.addon.io import tf_json
 
 #: Examples per target: sized so the whole file runs in about 25 s on the 2-core CI machine.
 EXAMPLES = {"raw_name": 2000, "nrrd": 800, "mhd": 800, "tf_json": 800, "paraview": 600, "slicer_vp": 800, "cli": 1000}
@@ -152,7 +153,7 @@ def test_readers_still_read_their_minimal_files(tmp_path):
     assert metaimage.read_mhd(_mhd(tmp_path, "", " v.raw")).array.shape == (2, 2, 2)
 
 
-GOOD_TF = tfm.to_json(tfm.TransferFunction())
+GOOD_TF = tf_json.to_json(tfm.TransferFunction())
 
 
 @pytest.mark.parametrize("text, message", [
@@ -164,12 +165,12 @@ GOOD_TF = tfm.to_json(tfm.TransferFunction())
 ])
 def test_tf_json_numeric_extremes_raise_tf_error(text, message):
     with pytest.raises(tfm.TransferFunctionError, match=re.escape(message)):
-        tfm.from_json(text)
+        tf_json.from_json(text)
 
 
 def test_tf_json_nan_message_unchanged():
     with pytest.raises(tfm.TransferFunctionError, match="NaN is not allowed"):
-        tfm.from_json(GOOD_TF.replace('"gamma": 1.0', '"gamma": NaN'))
+        tf_json.from_json(GOOD_TF.replace('"gamma": 1.0', '"gamma": NaN'))
 
 
 PARAVIEW = '[{"Name": "x", "RGBPoints": [0, 0, 0, 0, 1, 1, 1, 1]}]'
@@ -202,7 +203,7 @@ def test_slicer_vp_extremes_raise_tf_error(line7, message):
 def test_importers_still_read_their_minimal_files():
     assert paraview_slicer.parse_paraview_json(PARAVIEW).tf.domain == (0.0, 1.0)
     assert paraview_slicer.parse_slicer_vp(VP).tf.domain == (0.0, 100.0)
-    assert np.isfinite(tfm.from_json(GOOD_TF).bake(size=8).table).all()
+    assert np.isfinite(tf_json.from_json(GOOD_TF).bake(size=8).table).all()
 
 
 def test_cli_triple_with_a_huge_integer_is_a_usage_error(capsys):

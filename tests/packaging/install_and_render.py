@@ -32,6 +32,7 @@ def main(zip_path, repo_root, out_dir):
 
     objects = import_module(MODULE + ".addon.blender.objects")
     tfm = import_module(MODULE + ".addon.core.transfer_function")
+    tf_json = import_module(MODULE + ".addon.io.tf_json")
     engine = import_module(MODULE + ".addon.blender.engine")
     # Not read_factory_settings: that resets the preferences and so disables the extension.
     for other in list(bpy.data.objects):
@@ -39,7 +40,7 @@ def main(zip_path, repo_root, out_dir):
     scene = bpy.context.scene
     sample = ensure_phantom(Path(out_dir) / "samples")
     obj = objects.create_volume_object(scene.collection, "Phantom", str(sample), {},
-                                       tf_json=tfm.to_json(tfm.preset("ct_bone")))
+                                       tf_json=tf_json.to_json(tfm.preset("ct_bone")))
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     cam.location = (48.0, -160.0, 40.0)
     cam.rotation_euler = (1.45, 0.0, 0.0)

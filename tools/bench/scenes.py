@@ -29,8 +29,9 @@ import numpy as np
 
 from volray.addon.core import analytic
 from volray.addon.core.camera import look_at, perspective_matrix
-from volray.addon.core.transfer_function import Lut, TransferFunction, load_json
+from volray.addon.core.transfer_function import Lut, TransferFunction
 from volray.addon.core.volume import index_to_object_matrix, texture_to_index_matrix
+from volray.addon.io.tf_json import load_json
 
 ROOT = Path(__file__).resolve().parents[2]
 
