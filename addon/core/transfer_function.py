@@ -5,7 +5,7 @@ piecewise-linear functions of the *windowed* value ``t`` in [0, 1], a colour (a 
 colour map or control points in linear RGB, not premultiplied) and an opacity per
 reference length ``alpha_ref`` (the classical DVR TF value). The opacity is converted once,
 in float64, to an extinction ``kappa = -log1p(-alpha_ref) / L_ref`` per world unit
-(docs/CONVENTIONS.md, shared/design/NUMERICS.md). ``bake`` tabulates the TF into the LUT the
+(docs/CONVENTIONS.md, docs/NUMERICS.md). ``bake`` tabulates the TF into the LUT the
 GPU samples; ``Lut.lookup`` is that same lookup in float64 for the reference renderer.
 """
 
