@@ -1,9 +1,11 @@
 """Assembles VolRay's GLSL sources into ``GPUShaderCreateInfo`` variants, one program each.
 
-A variant is ``(mode, features)``. Each mode is a ``march()`` with a written contract in its
-``.glsl`` file; features are defines plus the resources they need, so a feature that is off is
-not in the program at all (no sampler, no branch). ``gpu`` is imported lazily: programs need a
-GPU context, which exists only while drawing or inside ``render()``.
+A variant is ``(mode, features)``. Every program has the same march loop (``march()`` in
+``main_frag.glsl``, over the segment cursor of ``march_common.glsl``); a mode's ``.glsl`` file holds
+only its phases (``march_begin``, ``march_segment``, ``march_end``) with a written contract.
+Features are defines plus the resources they need, so a feature that is off is not in the program
+at all (no sampler, no branch). ``gpu`` is imported lazily: programs need a GPU context, which
+exists only while drawing or inside ``render()``.
 """
 
 from __future__ import annotations
@@ -12,11 +14,12 @@ from pathlib import Path
 
 from ..addon.core.choices import RENDER_MODES
 
-__all__ = ["MODES", "MODE_FEATURES", "shader_key", "fragment_source", "get_shader", "free_shaders",
-           "compiled_variants"]
+__all__ = ["MODES", "MODE_FEATURES", "shader_key", "fragment_source", "link_fragment", "create_info", "get_shader",
+           "free_shaders", "compiled_variants"]
 
 _DIR = Path(__file__).resolve().parent
 _LIBS = ("ray_lib.glsl", "classify_lib.glsl", "composite_lib.glsl", "shading_lib.glsl", "march_common.glsl")
+_LOOP = "main_frag.glsl"  # the march loop over the mode's phases, and main()
 
 #: Render modes: the march() source of each.
 MODES = {mode.id: mode.march for mode in RENDER_MODES}
@@ -59,12 +62,20 @@ def glsl_source(name: str) -> str:
     return (_DIR / name).read_text(encoding="utf-8")
 
 
-def fragment_source(key: tuple) -> str:
-    """The fragment stage of a variant: libraries, feature libraries, the mode's march(), main."""
-    mode, features = key
+def link_fragment(features, march_name: str, march_text: str) -> str:
+    """A fragment stage: libraries, feature libraries, one mode's phases, the march loop and main.
+
+    Also links the benchmark-only modes of tools/bench, which are not in this folder.
+    """
     names = list(_LIBS) + [_FEATURE_LIBS[f] for f in features if f in _FEATURE_LIBS]
-    names += [MODES[mode], "main_frag.glsl"]
-    return "\n".join(f"/* ---- {name} ---- */\n{glsl_source(name)}" for name in names)
+    parts = [(name, glsl_source(name)) for name in names] + [(march_name, march_text), (_LOOP, glsl_source(_LOOP))]
+    return "\n".join(f"/* ---- {name} ---- */\n{text}" for name, text in parts)
+
+
+def fragment_source(key: tuple) -> str:
+    """The fragment stage of a variant."""
+    mode, features = key
+    return link_fragment(features, MODES[mode], glsl_source(MODES[mode]))
 
 
 def hardware_filtering() -> bool:
@@ -83,7 +94,9 @@ def defines(key: tuple, manual_filter: bool = False) -> dict:
     return out
 
 
-def _create_info(key: tuple):
+def create_info(key: tuple, fragment: str = None, extra_defines=None):
+    """The ``GPUShaderCreateInfo`` of a variant: its resources, defines and sources. A benchmark
+    may pass a fragment stage of its own (``link_fragment``) and defines for it."""
     import gpu
 
     _mode, features = key
@@ -105,10 +118,10 @@ def _create_info(key: tuple):
     info.vertex_in(0, "VEC2", "pos")
     info.fragment_out(0, "VEC4", "out_color")
     info.fragment_out(1, "VEC4", "out_aux")
-    for name, value in defines(key, manual_filter=not hardware_filtering()).items():
+    for name, value in {**defines(key, manual_filter=not hardware_filtering()), **(extra_defines or {})}.items():
         info.define(name, value)
     info.vertex_source(glsl_source("fullscreen_vert.glsl"))
-    info.fragment_source(fragment_source(key))
+    info.fragment_source(fragment_source(key) if fragment is None else fragment)
     return info
 
 
@@ -140,7 +153,7 @@ def get_shader(mode: str, features=()):
     shader = _cache.get(key)
     if shader is None:
         try:
-            shader = gpu.shader.create_from_info(_create_info(key))
+            shader = gpu.shader.create_from_info(create_info(key))
         except Exception as exc:  # Blender says only "Shader Compile Error, see console"
             raise RuntimeError(f"the GLSL program for mode {mode!r} with features {list(key[1]) or 'none'} did not "
                                f"compile ({exc}); the GPU driver's log is on the console") from exc

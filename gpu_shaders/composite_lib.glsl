@@ -12,19 +12,6 @@ float segment_opacity(float x)
   return 1.0 - exp(-x);
 }
 
-/* Smallest k with span_start + (k + jitter) * dt >= t, computed the same way in every brick. */
-int first_boundary_at_or_after(float t, float span_start, float dt, float jitter)
-{
-  int k = max(int(ceil((t - span_start) / dt - jitter)), 0);
-  while (span_start + (float(k) + jitter) * dt < t) {
-    k++;
-  }
-  while (k > 0 && span_start + (float(k - 1) + jitter) * dt >= t) {
-    k--;
-  }
-  return k;
-}
-
 /* Associated colours: acc.rgb is premultiplied, acc.a is the accumulated opacity. Written as
  * an accumulation of opacity, not a product of transmittances, which stalls in float32
  * over thousands of faint segments. */

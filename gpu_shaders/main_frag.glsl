@@ -1,5 +1,30 @@
-/* VolRay ray caster entry point; the mode's march() is linked in by gpu_shaders/__init__.py.
- * Outputs: out_color = premultiplied linear RGBA; out_aux = (depth, samples, truncated, 0). */
+/* VolRay ray caster entry point and the one march loop; the mode's phases (march_begin,
+ * march_segment, march_end: contract in march_common.glsl) are linked in before this file by
+ * gpu_shaders/__init__.py. Outputs: out_color = premultiplied linear RGBA;
+ * out_aux = (depth, samples, truncated, 0). */
+
+March march(Ray ray, vec2 span, float jitter)
+{
+  March m = march_init();
+  Segment seg = segment_begin(span, jitter);
+  MarchState state;
+  if (march_begin(ray, seg, state, m)) {
+    while (segment_next(seg)) {
+      int step = march_segment(ray, seg, state, m);
+      if (step == STEP_JUMPED) {
+        continue;
+      }
+      m.samples += 1.0;
+      segment_advance(seg);
+      if (step == STEP_DONE) {
+        break;
+      }
+    }
+  }
+  m.truncated = seg.truncated;
+  march_end(ray, seg, state, m);
+  return m;
+}
 
 void main()
 {

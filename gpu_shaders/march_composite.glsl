@@ -1,35 +1,37 @@
 /* Composite mode: emission-absorption, front to back, exact segment lengths.
- * Segments are cut at span.x + (k + jitter) * dt (docs/CONVENTIONS.md). Variants:
- * VOLRAY_PREINTEGRATED (table over front/back values), VOLRAY_SKIPPING, VOLRAY_SHADING. */
+ * march_begin: the first front value (pre-integration); bricks and skipping clip seg.t_end and
+ *   jump to the first segment that can contribute; false if the ray misses them.
+ * march_segment: classify the segment, composite it; STEP_JUMPED over an empty macro cell,
+ *   STEP_DONE at the early-termination opacity. m.depth = front of the segment where the
+ *   opacity first reaches the depth threshold.
+ * march_end: nothing (the result is accumulated in m).
+ * Variants: VOLRAY_PREINTEGRATED (table over front/back values), VOLRAY_SKIPPING (with
+ * VOLRAY_PROXY_START), VOLRAY_SHADING, VOLRAY_GRADIENT_OPACITY, VOLRAY_BRICKED. */
 
-/* Move the march ahead to the segment that starts at boundary k_front, if that is ahead. The
- * callers guarantee the segments passed over contribute nothing (another brick's, or empty). */
-void jump_to_boundary(Ray ray, int k_front, float span_start, float dt, float jitter, inout int k,
-                      inout float seg_front, inout float value_front)
+struct MarchState {
+  float value_front;    /* the segment's front value, kept only when pre-integrating */
+  float occupied_until; /* skipping: the current occupied macro cell ends here */
+};
+
+/* segment_jump, with the new front's value where pre-integration needs it. */
+bool jump_to_boundary(Ray ray, int k_front, inout Segment seg, inout MarchState state)
 {
-  if (k_front < k) {
-    return;
+  if (!segment_jump(seg, k_front)) {
+    return false;
   }
-  k = k_front + 1;
-  seg_front = span_start + (float(k_front) + jitter) * dt;
 #ifdef VOLRAY_PREINTEGRATED
-  value_front = sample_volume(ray_point(ray, seg_front));
+  state.value_front = sample_volume(ray_point(ray, seg.front));
 #endif
+  return true;
 }
 
-March march(Ray ray, vec2 span, float jitter)
+bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
-  float dt = params.march.x;
-  int max_iterations = int(params.march.w);
-  March m = march_init();
-  int k = (jitter > 0.0) ? 0 : 1; /* index of the current segment's back boundary */
-  float seg_front = span.x;
-  float value_front = 0.0; /* the segment's front value, kept only when pre-integrating */
+  state.value_front = 0.0;
+  state.occupied_until = -1.0;
 #ifdef VOLRAY_PREINTEGRATED
-  value_front = sample_volume(ray_point(ray, seg_front));
+  state.value_front = sample_volume(ray_point(ray, seg.front));
 #endif
-  int iterations = 0;
-  float t_end = span.y;
 #ifdef VOLRAY_BRICKED
   /* This brick integrates exactly the segments whose front lies in the cells it owns, on the
    * whole volume's segment grid; neighbours compute the same shared-face t bit for bit, so
@@ -37,94 +39,82 @@ March march(Ray ray, vec2 span, float jitter)
    * (loaded as overlap). */
   vec2 owned = ray_aabb(ray, params.brick_lo.xyz, params.brick_hi.xyz);
   if (!(owned.x < owned.y)) {
-    return m;
+    return false;
   }
-  t_end = min(span.y, owned.y);
-  if (owned.x > span.x) {
-    jump_to_boundary(ray, first_boundary_at_or_after(owned.x, span.x, dt, jitter), span.x, dt, jitter, k,
-                     seg_front, value_front);
+  seg.t_end = min(seg.span.y, owned.y);
+  if (owned.x > seg.span.x) {
+    jump_to_boundary(ray, segment_boundary_at_or_after(seg, owned.x), seg, state);
   }
 #endif
 #ifdef VOLRAY_SKIPPING
-  float occupied_until = -1.0; /* the current occupied macro cell ends here */
   /* Outside the bounds of the visible cells every segment is empty: start at the last boundary
-   * before them and stop after them (seg_back still clamps to span.y, so lengths stay exact). */
+   * before them and stop after them (backs still clamp to span.y, so lengths stay exact). */
   vec2 visible = ray_aabb(ray, params.occupied_lo.xyz, params.occupied_hi.xyz);
   if (!(visible.x < visible.y)) {
-    return m;
+    return false;
   }
-  t_end = min(t_end, visible.y);
+  seg.t_end = min(seg.t_end, visible.y);
   float t_visible = visible.x;
 #  ifdef VOLRAY_PROXY_START
   float cell_exit_unused;
-  if (macro_cell_empty(ray, max(seg_front, visible.x), cell_exit_unused)) {
+  if (macro_cell_empty(ray, max(seg.front, visible.x), cell_exit_unused)) {
     /* The ray starts in empty space: its first visible cell is the nearest proxy face. Where
      * the proxy drew nothing (a sliver between pixel centres), march as without it. */
-    t_visible = max(t_visible, proxy_start_t(ray, dt));
+    t_visible = max(t_visible, proxy_start_t(ray, seg.dt));
   }
 #  endif
-  jump_to_boundary(ray, boundary_before(t_visible, span.x, dt, jitter), span.x, dt, jitter, k, seg_front,
-                   value_front);
+  jump_to_boundary(ray, segment_boundary_before(seg, t_visible), seg, state);
 #endif
-  while (seg_front < t_end) {
-    if (iterations >= max_iterations) {
-      m.truncated = true;
-      break;
-    }
-    iterations++;
+  return true;
+}
+
+int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout March m)
+{
 #ifdef VOLRAY_SKIPPING
-    if (seg_front >= occupied_until) {
-      float cell_exit;
-      if (macro_cell_empty(ray, seg_front, cell_exit)) {
-        int k_before = k;
-        jump_to_boundary(ray, boundary_before(cell_exit, span.x, dt, jitter), span.x, dt, jitter, k, seg_front,
-                         value_front);
-        if (k != k_before) {
-          continue;
-        }
-      }
-      else {
-        occupied_until = cell_exit;
+  if (seg.front >= state.occupied_until) {
+    float cell_exit;
+    if (macro_cell_empty(ray, seg.front, cell_exit)) {
+      /* The segments wholly inside the empty cell contribute exactly nothing. */
+      if (jump_to_boundary(ray, segment_boundary_before(seg, cell_exit), seg, state)) {
+        return STEP_JUMPED;
       }
     }
+    else {
+      state.occupied_until = cell_exit;
+    }
+  }
 #endif
-    /* Recomputed from k, not accumulated, so float32 drift never grows along the ray. */
-    float seg_back = min(span.x + (float(k) + jitter) * dt, span.y);
-    float len = seg_back - seg_front;
+  float len = seg.back - seg.front;
 #ifdef VOLRAY_PREINTEGRATED
-    float value_back = sample_volume(ray_point(ray, seg_back));
-    vec4 seg = preintegrated_segment(value_front, value_back);
-    float optical_depth = seg.a * (len / dt);
-    vec3 chat = seg.rgb;
-    value_front = value_back;
+  float value_back = sample_volume(ray_point(ray, seg.back));
+  vec4 tau_chat = preintegrated_segment(state.value_front, value_back);
+  float optical_depth = tau_chat.a * (len / seg.dt);
+  vec3 chat = tau_chat.rgb;
+  state.value_front = value_back;
 #else
-    vec4 tf = classify(sample_volume(ray_point(ray, seg_front)));
-    float optical_depth = tf.a * len;
-    vec3 chat = tf.rgb;
+  vec4 tf = classify(sample_volume(ray_point(ray, seg.front)));
+  float optical_depth = tf.a * len;
+  vec3 chat = tf.rgb;
 #endif
 #if defined(VOLRAY_SHADING) || defined(VOLRAY_GRADIENT_OPACITY)
-    /* The gradient (6 fetches) only where the segment is visible at all. */
-    if (optical_depth > 0.0) {
-      vec3 gradient = world_gradient(ray_point(ray, seg_front));
+  /* The gradient (6 fetches) only where the segment is visible at all. */
+  if (optical_depth > 0.0) {
+    vec3 gradient = world_gradient(ray_point(ray, seg.front));
 #  ifdef VOLRAY_GRADIENT_OPACITY
-      optical_depth *= gradient_opacity_factor(length(gradient));
+    optical_depth *= gradient_opacity_factor(length(gradient));
 #  endif
 #  ifdef VOLRAY_SHADING
-      chat *= headlight(gradient, ray.dir_ws);
+    chat *= headlight(gradient, ray.dir_ws);
 #  endif
-    }
-#endif
-    float opacity = segment_opacity(optical_depth);
-    composite_front_to_back(m.acc, chat, opacity);
-    m.samples += 1.0;
-    if (m.depth < 0.0 && m.acc.a >= params.frame.w) {
-      m.depth = seg_front;
-    }
-    k++;
-    seg_front = seg_back;
-    if (m.acc.a >= params.march.z) {
-      break;
-    }
   }
-  return m;
+#endif
+  composite_front_to_back(m.acc, chat, segment_opacity(optical_depth));
+  if (m.depth < 0.0 && m.acc.a >= params.frame.w) {
+    m.depth = seg.front;
+  }
+  return (m.acc.a >= params.march.z) ? STEP_DONE : STEP_NEXT;
+}
+
+void march_end(Ray ray, Segment seg, MarchState state, inout March m)
+{
 }

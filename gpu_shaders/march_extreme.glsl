@@ -1,37 +1,37 @@
-/* MIP and MinIP: the largest (VOLRAY_MODE_MIP) or smallest value along the chord, sampled at
- * every segment boundary and at both ends; rgb = Chat(value), alpha 1 where the ray hits. */
+/* MIP and MinIP: the largest (VOLRAY_MODE_MIP) or smallest value along the chord.
+ * march_begin: the value at span.x. march_segment: the value at the segment's back (so every
+ * boundary and both ends are sampled); never stops early. march_end: rgb = Chat(value),
+ * alpha 1, depth = where the value was found. */
 
-March march(Ray ray, vec2 span, float jitter)
+struct MarchState {
+  float best;
+  float best_t;
+};
+
+bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
-  float dt = params.march.x;
-  int max_iterations = int(params.march.w);
-  March m = march_init();
-  float best = sample_volume(ray_point(ray, span.x));
-  float best_t = span.x;
-  int k = (jitter > 0.0) ? 0 : 1;
-  float t = span.x;
-  int iterations = 0;
-  while (t < span.y) {
-    if (iterations >= max_iterations) {
-      m.truncated = true;
-      break;
-    }
-    iterations++;
-    t = min(span.x + (float(k) + jitter) * dt, span.y);
-    float value = sample_volume(ray_point(ray, t));
+  state.best = sample_volume(ray_point(ray, seg.front));
+  state.best_t = seg.front;
+  return true;
+}
+
+int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout March m)
+{
+  float value = sample_volume(ray_point(ray, seg.back));
 #ifdef VOLRAY_MODE_MIP
-    bool better = value > best;
+  bool better = value > state.best;
 #else
-    bool better = value < best;
+  bool better = value < state.best;
 #endif
-    if (better) {
-      best = value;
-      best_t = t;
-    }
-    m.samples += 1.0;
-    k++;
+  if (better) {
+    state.best = value;
+    state.best_t = seg.back;
   }
-  m.acc = vec4(classify(best).rgb, 1.0);
-  m.depth = best_t;
-  return m;
+  return STEP_NEXT;
+}
+
+void march_end(Ray ray, Segment seg, MarchState state, inout March m)
+{
+  m.acc = vec4(classify(state.best).rgb, 1.0);
+  m.depth = state.best_t;
 }

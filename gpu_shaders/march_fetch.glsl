@@ -1,22 +1,24 @@
-/* Benchmark only: one trilinear fetch per step and nothing else, the practical upper bound
- * of any marching variant on this machine. The sum is written out so nothing is optimised away. */
+/* Benchmark only: one trilinear fetch per segment (at its front) and nothing else, the
+ * practical upper bound of any marching variant on this machine. march_end writes the sum out
+ * (scaled to nothing) so the fetches are not optimised away; depth stays -1. */
 
-March march(Ray ray, vec2 span, float jitter)
+struct MarchState {
+  float sum;
+};
+
+bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
-  float dt = params.march.x;
-  int max_iterations = int(params.march.w);
-  March m = march_init();
-  float sum = 0.0;
-  int k = (jitter > 0.0) ? 0 : 1;
-  float t = span.x;
-  int iterations = 0;
-  while (t < span.y && iterations < max_iterations) {
-    iterations++;
-    sum += sample_volume(ray_point(ray, t));
-    t = span.x + (float(k) + jitter) * dt;
-    m.samples += 1.0;
-    k++;
-  }
-  m.acc = vec4(sum * 1e-30, 0.0, 0.0, 0.0);
-  return m;
+  state.sum = 0.0;
+  return true;
+}
+
+int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout March m)
+{
+  state.sum += sample_volume(ray_point(ray, seg.front));
+  return STEP_NEXT;
+}
+
+void march_end(Ray ray, Segment seg, MarchState state, inout March m)
+{
+  m.acc = vec4(state.sum * 1e-30, 0.0, 0.0, 0.0);
 }

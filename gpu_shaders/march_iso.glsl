@@ -1,47 +1,48 @@
-/* Isosurface mode: first point where the value reaches the isovalue, refined by bisection,
- * shaded with a two-sided headlight on the world gradient; rgb = Chat(iso) * shade, alpha 1. */
+/* Isosurface mode: first point where the value reaches the isovalue.
+ * march_begin: the value at span.x (false when it is already there). march_segment: the value
+ * at the segment's back; at or above the isovalue, the crossing is refined by bisection inside
+ * the segment and the march is done. march_end: where there is a surface, rgb = Chat(iso)
+ * shaded with a two-sided headlight on the world gradient, alpha 1, depth = the surface's t. */
 
-March march(Ray ray, vec2 span, float jitter)
+struct MarchState {
+  bool hit;
+  float t_hit;
+};
+
+bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
-  float dt = params.march.x;
+  state.hit = sample_volume(ray_point(ray, seg.front)) >= params.mode_params.x;
+  state.t_hit = seg.front;
+  return !state.hit;
+}
+
+int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout March m)
+{
   float iso = params.mode_params.x;
-  int max_iterations = int(params.march.w);
-  March m = march_init();
-  float t_prev = span.x;
-  bool hit = sample_volume(ray_point(ray, span.x)) >= iso;
-  float t_hit = span.x;
-  int k = (jitter > 0.0) ? 0 : 1;
-  int iterations = 0;
-  while (!hit && t_prev < span.y) {
-    if (iterations >= max_iterations) {
-      m.truncated = true;
-      break;
-    }
-    iterations++;
-    float t = min(span.x + (float(k) + jitter) * dt, span.y);
-    m.samples += 1.0;
-    if (sample_volume(ray_point(ray, t)) >= iso) {
-      /* Bisection between the last sample below and the first at or above the isovalue. */
-      float a = t_prev, b = t;
-      for (int i = 0; i < 12; i++) {
-        float mid = 0.5 * (a + b);
-        if (sample_volume(ray_point(ray, mid)) >= iso) {
-          b = mid;
-        }
-        else {
-          a = mid;
-        }
-      }
-      hit = true;
-      t_hit = b;
-    }
-    t_prev = t;
-    k++;
+  if (!(sample_volume(ray_point(ray, seg.back)) >= iso)) {
+    return STEP_NEXT;
   }
-  if (hit) {
-    float shade = headlight(world_gradient(ray_point(ray, t_hit)), ray.dir_ws);
-    m.acc = vec4(classify(iso).rgb * shade, 1.0);
-    m.depth = t_hit;
+  /* Bisection between the last sample below and the first at or above the isovalue. */
+  float a = seg.front, b = seg.back;
+  for (int i = 0; i < 12; i++) {
+    float mid = 0.5 * (a + b);
+    if (sample_volume(ray_point(ray, mid)) >= iso) {
+      b = mid;
+    }
+    else {
+      a = mid;
+    }
   }
-  return m;
+  state.hit = true;
+  state.t_hit = b;
+  return STEP_DONE;
+}
+
+void march_end(Ray ray, Segment seg, MarchState state, inout March m)
+{
+  if (state.hit) {
+    float shade = headlight(world_gradient(ray_point(ray, state.t_hit)), ray.dir_ws);
+    m.acc = vec4(classify(params.mode_params.x).rgb * shade, 1.0);
+    m.depth = state.t_hit;
+  }
 }

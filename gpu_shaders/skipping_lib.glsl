@@ -16,9 +16,3 @@ bool macro_cell_empty(Ray ray, float t, out float cell_exit)
   return texelFetch(occupancy_tx, cell, 0).r == 0.0;
 }
 
-/* Index of the last segment boundary at or before t_exit: the segments before it lie wholly
- * inside the empty cell and contribute exactly nothing, so jumping there changes no pixel. */
-int boundary_before(float t_exit, float t_start, float dt, float jitter)
-{
-  return int(floor((t_exit - t_start) / dt - jitter));
-}

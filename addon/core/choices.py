@@ -31,7 +31,7 @@ class Choice:
 
 @dataclass(frozen=True)
 class RenderMode(Choice):
-    #: The GLSL file whose ``march()`` implements the mode (in ``gpu_shaders/``).
+    #: The GLSL file that holds the mode's phases (march_begin / march_segment / march_end) in ``gpu_shaders/``.
     march: str = ""
 
 
