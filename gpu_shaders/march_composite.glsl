@@ -1,7 +1,7 @@
 /* Composite mode: emission-absorption, front to back, exact segment lengths.
  * march_begin: the first front value (pre-integration); bricks and skipping clip seg.t_end and
  *   jump to the first segment that can contribute; false if the ray misses them.
- * march_segment: classify the segment, composite it; STEP_JUMPED over an empty macro cell,
+ * march_segment: classify the segment (plain: at its midpoint), composite it; STEP_JUMPED over an empty macro cell,
  *   STEP_DONE at the early-termination opacity. m.depth = front of the segment where the
  *   opacity first reaches the depth threshold.
  * march_end: nothing (the result is accumulated in m).
@@ -85,6 +85,9 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
   }
 #endif
   float len = seg.back - seg.front;
+  /* Plain sampling takes the segment's value at its midpoint (second order in dt, exact lengths;
+   * partial first and last segments use their own midpoints), and so does the gradient. */
+  float t_mid = 0.5 * (seg.front + seg.back);
 #ifdef VOLRAY_PREINTEGRATED
   float value_back = sample_volume(ray_point(ray, seg.back));
   vec4 tau_chat = preintegrated_segment(state.value_front, value_back);
@@ -92,14 +95,14 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
   vec3 chat = tau_chat.rgb;
   state.value_front = value_back;
 #else
-  vec4 tf = classify(sample_volume(ray_point(ray, seg.front)));
+  vec4 tf = classify(sample_volume(ray_point(ray, t_mid)));
   float optical_depth = tf.a * len;
   vec3 chat = tf.rgb;
 #endif
 #if defined(VOLRAY_SHADING) || defined(VOLRAY_GRADIENT_OPACITY)
   /* The gradient (6 fetches) only where the segment is visible at all. */
   if (optical_depth > 0.0) {
-    vec3 gradient = world_gradient(ray_point(ray, seg.front));
+    vec3 gradient = world_gradient(ray_point(ray, t_mid));
 #  ifdef VOLRAY_GRADIENT_OPACITY
     optical_depth *= gradient_opacity_factor(length(gradient));
 #  endif

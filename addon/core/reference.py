@@ -20,7 +20,7 @@ ray is one cubic polynomial in ``t`` (clamp to edge included), so
   first, which the returned info reports (``converged=False``).
 
 ``render_stepped`` reproduces the GPU's segments exactly (CONVENTIONS.md, "Segments"), with plain
-front-value sampling or a pre-integration table, in float64: its difference to the reference is the
+midpoint sampling or a pre-integration table, in float64: its difference to the reference is the
 discretisation error alone, its difference to a GPU image the float32 and texture-filtering error.
 
 Output of the non-composite modes (alpha is 1 where the ray hits the box, 0 elsewhere):
@@ -591,7 +591,7 @@ def _segment_edges(t_start, t_end, dt, jitter):
 
 
 def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, jitter=0.0, table=None):
-    """The GPU's discretisation in float64: exact-length segments, front-value or pre-integrated.
+    """The GPU's discretisation in float64: exact-length segments, midpoint-sampled or pre-integrated.
 
     Parameters
     ----------
@@ -602,7 +602,7 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     jitter : float or array_like
         Offset ``j`` in ``[0, 1)`` of the first boundary, per ray (broadcast to the rays' shape).
     table : PreintegrationTable, optional
-        Pre-integrate with this table (built for ``dt``) instead of plain front-value sampling.
+        Pre-integrate with this table (built for ``dt``) instead of plain midpoint sampling.
 
     Returns
     -------
@@ -643,12 +643,13 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
         edges = _segment_edges(rays.t_start, rays.t_end, dt, jitter[idx])
         length = np.diff(edges, axis=1)
         local = np.arange(len(idx))
-        front = _sample_values(array, rays, local, edges[:, :-1])
         if table is None:
-            rgb, kappa = _classify(classify, front)
+            middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
+            rgb, kappa = _classify(classify, middle)
             opacity = segment_opacity(kappa * length)
             info.samples += int(np.count_nonzero(length))
         else:
+            front = _sample_values(array, rays, local, edges[:, :-1])
             back = _sample_values(array, rays, local, edges[:, 1:])
             rgb, tau = preintegrated_lookup(table, front, back)
             opacity = segment_opacity(tau * (length / dt))

@@ -253,9 +253,9 @@ def _oblique_rays(starts, ends):
     return np.asarray(starts, float), d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def test_plain_sampling_is_first_order_on_ramp_with_nonlinear_tf():
-    # Piecewise-linear field, smooth nonlinear TF: front-value sampling is a left Riemann rule of the
-    # segment integrals, first order in dt.
+def test_plain_sampling_is_second_order_on_ramp_with_nonlinear_tf():
+    # Piecewise-linear field, smooth nonlinear TF: midpoint sampling is the midpoint rule of the
+    # segment integrals, second order in dt (a front-value rule would be first order).
     scene = analytic.ramp_scene(shape=(2, 2, 16))
     origins, dirs = _oblique_rays([[-1.0, 0.3, 0.2], [-1.0, 1.2, 1.0]], [[17.0, 1.5, 1.8], [17.0, 0.7, 1.0]])
     args = (scene.array, scene.texture_to_world, _smooth_tf, origins, dirs)
@@ -263,7 +263,7 @@ def test_plain_sampling_is_first_order_on_ramp_with_nonlinear_tf():
     assert info.converged
     steps = 2.0 ** -np.arange(1, 6)
     errors = [np.abs(render_rays_stepped(*args, dt)[0] - ref).max() for dt in steps]
-    assert abs(_slope(steps, errors) - 1.0) < 0.3
+    assert _slope(steps, errors) > 1.8, errors
 
 
 def _product_scene(n=12):
@@ -295,8 +295,9 @@ def test_preintegration_is_second_order_on_smooth_nonlinear_field():
     ]
     plain = [np.abs(render_rays_stepped(*args, dt)[0] - ref).max() for dt in steps]
     assert abs(_slope(steps, pre) - 2.0) < 0.3
-    assert abs(_slope(steps[2:], plain[2:]) - 1.0) < 0.3  # asymptotic range: the coarse steps are pre-asymptotic
-    assert pre[-1] < plain[-1] / 10
+    # Midpoint sampling is second order too on a smooth TF; pre-integration's edge is sharp TFs
+    # (tests/render/test_gpu_modes.py::test_preintegration_beats_plain_sampling_on_sharp_tf).
+    assert _slope(steps, plain) > 1.8
 
 
 def test_preintegration_on_piecewise_linear_field_is_exact_up_to_table_error():
