@@ -1,29 +1,39 @@
-"""File > Import entries for VolRay volumes, drag-and-drop handlers, and switching Volume objects to VolRay.
+"""Importing volume files: the raw / NRRD / MetaImage / OpenVDB import operators, File > Import entries and
+drag-and-drop file handlers.
 
 The operators are thin: they turn their properties into the keyword arguments of
-``addon.import_volume.import_volume_report`` and its errors into ``self.report({'ERROR'}, ...)`` +
+``addon.blender.importer.import_volume_report`` and its errors into ``self.report({'ERROR'}, ...)`` +
 ``{'CANCELLED'}``. All reading happens before any data-block is made, so a failed import leaves nothing behind.
 """
 
 from pathlib import Path
 
 import bpy
-from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatVectorProperty, IntProperty,
-                       IntVectorProperty, StringProperty)
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatVectorProperty,
+    IntProperty,
+    IntVectorProperty,
+    StringProperty,
+)
 from bpy_extras.io_utils import ImportHelper
 
 from ..addon.core.choices import BYTE_ORDERS, DTYPES, NONFINITE_FILLS, OBJECT_FRAME_MODES, enum_items
 
-_NONFINITE_ITEMS = enum_items(NONFINITE_FILLS)
+NONFINITE_ITEMS = enum_items(NONFINITE_FILLS)
 _DTYPE_ITEMS = (("AUTO", "From File Name", "The voxel type the file name gives (name_256x256x128_uint16.raw)"),
                 *enum_items(DTYPES))
-_BYTE_ORDER_ITEMS = (("AUTO", "From File Name", "The byte order the file name gives (_be, _le ...), else little endian"),
+_BYTE_ORDER_ITEMS = (("AUTO", "From File Name",
+                      "The byte order the file name gives (_be, _le ...), else little endian"),
                      *enum_items(BYTE_ORDERS))
 _FRAME_MODE_ITEMS = enum_items(OBJECT_FRAME_MODES)
 _HEADER_SUFFIXES = (".nhdr", ".nrrd", ".mhd", ".mha")
 
 
-def _report_all(op, messages):
+def report_all(op, messages):
+    """Show an import's messages (``[(level, text)]``) as the operator's reports."""
     for level, text in messages:
         op.report({level}, text)
 
@@ -49,7 +59,7 @@ class _ImportVolumeBase(ImportHelper):
     nonfinite: EnumProperty(
         name="NaN/Inf Values",
         description="What replaces NaN and Inf voxels (they are counted and reported either way)",
-        items=_NONFINITE_ITEMS,
+        items=NONFINITE_ITEMS,
         default="zero",
     )
     use_sequence: BoolProperty(
@@ -107,7 +117,7 @@ class _ImportVolumeBase(ImportHelper):
                 return {"CANCELLED"}
             made.append(result.object)
             messages += result.messages
-        _report_all(self, messages)
+        report_all(self, messages)
         _select_only(context, made)
         return {"FINISHED"}
 
@@ -260,8 +270,8 @@ class VOLRAY_OT_import_vdb(bpy.types.Operator, _ImportVolumeBase):
 
     def execute(self, context):
         if self.use_sequence:
-            from ..addon.io.sequence import find_sequence
             from ..addon.io.errors import VolumeReadError
+            from ..addon.io.sequence import find_sequence
 
             try:
                 self.use_sequence = len(find_sequence(bpy.path.abspath(self.filepath))) > 1
@@ -295,72 +305,6 @@ class VOLRAY_OT_import_volume(bpy.types.Operator, _ImportVolumeBase):
         self._draw_common(self.layout)
 
 
-class VOLRAY_OT_volume_use_volray(bpy.types.Operator):
-    """Render the selected Volume objects (imported VDB files, fluid caches) with VolRay, reading their files"""
-
-    bl_idname = "volray.volume_use_volray"
-    bl_label = "Render with VolRay"
-    bl_options = {"REGISTER", "UNDO"}
-
-    grid: StringProperty(
-        name="Grid",
-        description="Name of the grid to render; empty = 'density', else the first float grid",
-        default="",
-    )
-    nonfinite: EnumProperty(
-        name="NaN/Inf Values",
-        description="What replaces NaN and Inf voxels (they are counted and reported either way)",
-        items=_NONFINITE_ITEMS,
-        default="zero",
-    )
-
-    @classmethod
-    def poll(cls, context):
-        if not any(obj.type == "VOLUME" for obj in _volume_targets(context)):
-            cls.poll_message_set("Select a Volume object (an imported .vdb or a baked fluid cache)")
-            return False
-        return True
-
-    def execute(self, context):
-        from ..addon.blender.importer import use_volray_for_volume_object
-
-        messages = []
-        targets = [obj for obj in _volume_targets(context) if obj.type == "VOLUME"]
-        # Each object's file is read before its settings change; a later failure restores the earlier ones.
-        snapshots = [(obj, _snapshot(obj.volray)) for obj in targets]
-        try:
-            for obj in targets:
-                messages += use_volray_for_volume_object(obj, grid=self.grid or None, nonfinite=self.nonfinite)
-        except (OSError, ValueError) as exc:
-            for obj, values in snapshots:
-                _restore(obj.volray, values)
-            self.report({"ERROR"}, f"VolRay: {exc}")
-            return {"CANCELLED"}
-        _report_all(self, messages)
-        return {"FINISHED"}
-
-
-_SNAPSHOT_KEYS = ("is_volume", "source_path", "read_options", "tf_json", "mode", "isovalue", "use_sequence",
-                  "frame_offset", "frame_mode")
-
-
-def _snapshot(settings) -> dict:
-    return {key: getattr(settings, key) for key in _SNAPSHOT_KEYS}
-
-
-def _restore(settings, values: dict):
-    for key, value in values.items():
-        setattr(settings, key, value)
-
-
-def _volume_targets(context):
-    selected = list(getattr(context, "selected_objects", None) or [])
-    active = getattr(context, "active_object", None) or getattr(context, "object", None)
-    if active is not None and active not in selected:
-        selected.append(active)
-    return selected
-
-
 class VOLRAY_FH_raw(bpy.types.FileHandler):
     bl_idname = "VOLRAY_FH_raw"
     bl_label = "VolRay volume (raw, NRRD, MetaImage)"
@@ -388,23 +332,16 @@ def _menu_import(self, context):
     self.layout.operator(VOLRAY_OT_import_vdb.bl_idname, text="VolRay OpenVDB (.vdb)")
 
 
-def _menu_object(self, context):
-    self.layout.operator(VOLRAY_OT_volume_use_volray.bl_idname, icon="VOLUME_DATA")
-
-
-_CLASSES = (VOLRAY_OT_import_raw, VOLRAY_OT_import_vdb, VOLRAY_OT_import_volume, VOLRAY_OT_volume_use_volray,
-            VOLRAY_FH_raw, VOLRAY_FH_vdb)
+_CLASSES = (VOLRAY_OT_import_raw, VOLRAY_OT_import_vdb, VOLRAY_OT_import_volume, VOLRAY_FH_raw, VOLRAY_FH_vdb)
 
 
 def register():
     for cls in _CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.TOPBAR_MT_file_import.append(_menu_import)
-    bpy.types.VIEW3D_MT_object.append(_menu_object)
 
 
 def unregister():
-    bpy.types.VIEW3D_MT_object.remove(_menu_object)
     bpy.types.TOPBAR_MT_file_import.remove(_menu_import)
     for cls in reversed(_CLASSES):
         bpy.utils.unregister_class(cls)

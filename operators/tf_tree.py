@@ -1,17 +1,16 @@
-"""Operators of the TF editor: new tree, auto window, presets, JSON save/load, ParaView and Slicer import."""
+"""Operators of the TF editor that act on a tree: new tree, auto window, refresh the volume info, apply a preset.
+
+``TreeOperator`` and ``data_window`` are shared with the file operators (``operators/tf_files.py``).
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
-from bpy_extras.io_utils import ExportHelper, ImportHelper
+from bpy.props import EnumProperty, StringProperty
 
 from ..addon.blender import tf_tree as tf_nodes
 from ..addon.core import tf_graph as tfe
 from ..addon.core.choices import AUTO_WINDOWS, TF_PRESETS, enum_items
-from ..addon.io import tf_json
 
 PRESET_ITEMS = enum_items(TF_PRESETS)
 #: Presets whose window is the data's (the others carry their own window in Hounsfield units).
@@ -35,7 +34,8 @@ def target_tree(op, context):
     return None
 
 
-def _data_window(obj, percentiles):
+def data_window(obj, percentiles):
+    """The bound volume's data range between two percentiles (None: the full finite range)."""
     from ..addon.core import windowing
 
     _key, volume = tf_nodes.volume_data(obj)
@@ -61,7 +61,7 @@ class VOLRAY_OT_tf_tree_new(bpy.types.Operator):
         obj = context.object
         domain = (0.0, 1.0)
         try:
-            domain = _data_window(obj, (0.5, 99.5))
+            domain = data_window(obj, (0.5, 99.5))
         except (OSError, ValueError) as exc:
             self.report({"WARNING"}, f"VolRay: cannot read {obj.name}'s data ({exc}); window set to 0 .. 1")
         tree = tf_nodes.new_default_tree(f"{obj.name} TF", obj, domain)
@@ -75,7 +75,9 @@ class VOLRAY_OT_tf_tree_new(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class _TreeOperator:
+class TreeOperator:
+    """An operator on one TF tree: ``tree_name``, or the active tree (``target_tree``)."""
+
     tree_name: StringProperty(name="Tree", description="Transfer-function tree (default: the active one)",
                               default="", options={"HIDDEN", "SKIP_SAVE"})
 
@@ -87,7 +89,7 @@ class _TreeOperator:
         return tree
 
 
-class VOLRAY_OT_tf_auto_window(_TreeOperator, bpy.types.Operator):
+class VOLRAY_OT_tf_auto_window(TreeOperator, bpy.types.Operator):
     """Set the window from the bound volume's data: full range or a percentile range"""
 
     bl_idname = "volray.tf_auto_window"
@@ -112,7 +114,7 @@ class VOLRAY_OT_tf_auto_window(_TreeOperator, bpy.types.Operator):
             self.report({"ERROR"}, "VolRay: no volume bound: set the Volume Input's volume or select a VolRay volume")
             return {"CANCELLED"}
         try:
-            lo, hi = _data_window(obj, AUTO_WINDOW_PERCENTILES[self.range])
+            lo, hi = data_window(obj, AUTO_WINDOW_PERCENTILES[self.range])
         except (OSError, ValueError) as exc:
             self.report({"ERROR"}, f"VolRay: cannot read {obj.name}'s data: {exc}")
             return {"CANCELLED"}
@@ -123,7 +125,7 @@ class VOLRAY_OT_tf_auto_window(_TreeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class VOLRAY_OT_tf_refresh_volume(_TreeOperator, bpy.types.Operator):
+class VOLRAY_OT_tf_refresh_volume(TreeOperator, bpy.types.Operator):
     """Read the bound volume's data range and histogram again"""
 
     bl_idname = "volray.tf_refresh_volume"
@@ -151,7 +153,7 @@ class VOLRAY_OT_tf_refresh_volume(_TreeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class VOLRAY_OT_tf_apply_preset(_TreeOperator, bpy.types.Operator):
+class VOLRAY_OT_tf_apply_preset(TreeOperator, bpy.types.Operator):
     """Replace the tree's transfer function by a built-in preset"""
 
     bl_idname = "volray.tf_apply_preset"
@@ -171,131 +173,12 @@ class VOLRAY_OT_tf_apply_preset(_TreeOperator, bpy.types.Operator):
             obj = tf_nodes.bound_volume(tree, None, context)
             if obj is not None:
                 try:
-                    domain = _data_window(obj, DATA_WINDOW_PERCENTILES[self.preset])
+                    domain = data_window(obj, DATA_WINDOW_PERCENTILES[self.preset])
                 except (OSError, ValueError) as exc:
                     self.report({"WARNING"}, f"VolRay: cannot read {obj.name}'s data ({exc}): preset window 0 .. 1")
         tf_nodes.apply_tf(tree, transfer_function.preset(self.preset, domain))
         return {"FINISHED"}
 
 
-class VOLRAY_OT_tf_save_json(_TreeOperator, bpy.types.Operator, ExportHelper):
-    """Save the transfer function as VolRay JSON (docs/TF_JSON.md)"""
-
-    bl_idname = "volray.tf_save_json"
-    bl_label = "Save Transfer Function"
-    filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
-
-    def execute(self, context):
-        from ..addon.core import transfer_function
-
-        tree = self.tree_or_report(context)
-        if tree is None:
-            return {"CANCELLED"}
-        try:
-            tf_json.save_json(tf_nodes.tree_tf(tree), self.filepath)
-        except transfer_function.TransferFunctionError as exc:
-            self.report({"ERROR"}, f"VolRay: the tree cannot be saved: {exc}")
-            return {"CANCELLED"}
-        except OSError as exc:
-            self.report({"ERROR"}, f"VolRay: cannot write {self.filepath!r}: {exc}")
-            return {"CANCELLED"}
-        return {"FINISHED"}
-
-
-class _LoadOperator(_TreeOperator, ImportHelper):
-    bl_options = {"REGISTER", "UNDO"}
-
-    def load(self, path):
-        raise NotImplementedError
-
-    def execute(self, context):
-        from ..addon.core.transfer_function import TransferFunctionError
-
-        tree = self.tree_or_report(context)
-        if tree is None:
-            return {"CANCELLED"}
-        try:
-            tf, notes = self.load(self.filepath)
-        except TransferFunctionError as exc:
-            self.report({"ERROR"}, f"VolRay: {exc}")
-            return {"CANCELLED"}
-        except OSError as exc:
-            self.report({"ERROR"}, f"VolRay: cannot read {self.filepath!r}: {exc}")
-            return {"CANCELLED"}
-        if getattr(self, "rescale_to_data", False):
-            obj = tf_nodes.bound_volume(tree, None, context)
-            if obj is None:
-                self.report({"WARNING"}, "VolRay: no bound volume to rescale to; the file's range is kept")
-            else:
-                from dataclasses import replace
-
-                tf = replace(tf, domain=_data_window(obj, None))
-        tf_nodes.apply_tf(tree, tf)
-        for note in notes:
-            self.report({"INFO"}, f"VolRay import: {note}")
-        return {"FINISHED"}
-
-
-class VOLRAY_OT_tf_load_json(_LoadOperator, bpy.types.Operator):
-    """Load a transfer function from VolRay JSON into the tree"""
-
-    bl_idname = "volray.tf_load_json"
-    bl_label = "Load Transfer Function"
-    filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
-
-    def load(self, path):
-        from ..addon.core import transfer_function
-
-        return tf_json.load_json(path), ()
-
-
-_UNIT_DISTANCE = dict(name="Opacity Unit Distance", description="Distance, in world units, the file's opacities "
-                      "are per (VTK's scalar opacity unit distance, 1 unless you changed it there); becomes L_ref",
-                      default=1.0, min=1e-9)
-
-
-class VOLRAY_OT_tf_import_paraview(_LoadOperator, bpy.types.Operator):
-    """Import a ParaView colour-map JSON file (RGBPoints and Points in data units) into the tree"""
-
-    bl_idname = "volray.tf_import_paraview"
-    bl_label = "Import ParaView Colour Map"
-    filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
-    map_name: StringProperty(name="Name", description="Colour map to take from the file (default: the first)",
-                             default="")
-    unit_distance: FloatProperty(**_UNIT_DISTANCE)
-    rescale_to_data: BoolProperty(name="Rescale to Data", description="Stretch the map over the bound volume's "
-                                  "full data range (like ParaView's rescale) instead of the file's values",
-                                  default=False)
-
-    def load(self, path):
-        from ..addon.io.paraview_slicer import parse_paraview_json
-
-        imported = parse_paraview_json(Path(path).read_text(encoding="utf-8"), name=self.map_name or None,
-                                       unit_distance=self.unit_distance, source=str(path))
-        return imported.tf, imported.notes
-
-
-class VOLRAY_OT_tf_import_slicer_vp(_LoadOperator, bpy.types.Operator):
-    """Import a 3D Slicer volume property (.vp) file into the tree"""
-
-    bl_idname = "volray.tf_import_slicer_vp"
-    bl_label = "Import Slicer Volume Property"
-    filename_ext = ".vp"
-    filter_glob: StringProperty(default="*.vp;*.txt", options={"HIDDEN"})
-    unit_distance: FloatProperty(**_UNIT_DISTANCE)
-
-    def load(self, path):
-        from ..addon.io.paraview_slicer import parse_slicer_vp
-
-        imported = parse_slicer_vp(Path(path).read_text(encoding="utf-8"), unit_distance=self.unit_distance,
-                                   source=str(path), name=Path(path).stem)
-        return imported.tf, imported.notes
-
-
-_CLASSES = (VOLRAY_OT_tf_tree_new, VOLRAY_OT_tf_auto_window, VOLRAY_OT_tf_refresh_volume, VOLRAY_OT_tf_apply_preset,
-            VOLRAY_OT_tf_save_json, VOLRAY_OT_tf_load_json, VOLRAY_OT_tf_import_paraview,
-            VOLRAY_OT_tf_import_slicer_vp)
+_CLASSES = (VOLRAY_OT_tf_tree_new, VOLRAY_OT_tf_auto_window, VOLRAY_OT_tf_refresh_volume, VOLRAY_OT_tf_apply_preset)
 register, unregister = bpy.utils.register_classes_factory(_CLASSES)

@@ -50,7 +50,7 @@ def measure(array, tf, mode, features, size, runs, step_voxels=0.5, early_termin
     from gpu_harness import run_on_gpu
     from scenes import camera
 
-    from volray.addon.render import renderer
+    from volray.addon.render import draw_items, raycast
     from volray.addon.render.params import MarchSettings
 
     n = array.shape[2]
@@ -61,12 +61,12 @@ def measure(array, tf, mode, features, size, runs, step_voxels=0.5, early_termin
 
     def job():
         t0 = time.perf_counter()
-        item = renderer.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel, mode=mode,
-                                           features=features, isovalue=0.6)
+        item = draw_items.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel, mode=mode,
+                                         features=features, isovalue=0.6)
         setup = time.perf_counter() - t0
         march = MarchSettings(step, early_termination=early_termination)
-        first = renderer.render_frame([item], view, proj, size, size, march)
-        frames = [renderer.render_frame([item], view, proj, size, size, march) for _ in range(runs)]
+        first = raycast.render_frame([item], view, proj, size, size, march)
+        frames = [raycast.render_frame([item], view, proj, size, size, march) for _ in range(runs)]
         return setup, first, frames
 
     setup, first, frames = run_on_gpu(job)

@@ -132,20 +132,19 @@ def _operator_method(path: Path, shape_xyz, dtype, touch: bool):
 
     registered_extension()
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    from volray.addon.render import resource_cache
-    from volray.addon.blender import scene_volumes
+    from volray.addon.blender import scene_volumes, session
 
     def run():
         for obj in list(bpy.data.objects):  # the previous repetition's object and mesh
             mesh = obj.data
             bpy.data.objects.remove(obj)
             bpy.data.meshes.remove(mesh)
-        resource_cache.free_all()  # a cold data cache: the file is read again
+        session.current().resources.free_all()  # a cold data cache: the file is read again
         result = bpy.ops.volray.import_raw(filepath=str(path), shape=shape_xyz, dtype={"uint8": "u8"}.get(dtype, "u16"))
         assert result == {"FINISHED"}, result
         if touch:  # what the first draw does with the memory map: every page resident
             obj = bpy.context.active_object
-            return scene_volumes._load(obj, np.eye(4)).volume.array.max()
+            return scene_volumes.load_object(obj, np.eye(4)).volume.array.max()
         return result
 
     return run

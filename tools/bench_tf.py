@@ -34,7 +34,8 @@ def main(argv=None):
     from tools.volray_dev import registered_extension
 
     registered_extension()
-    from volray.addon.blender import engine, objects, tf_tree as tf_nodes
+    from volray.addon.blender import objects, session
+    from volray.addon.blender import tf_tree as tf_nodes
     from volray.addon.core.preintegration import build_preintegration_table
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -56,7 +57,7 @@ def main(argv=None):
     def job():
         import gpu
 
-        from volray.addon.render.renderer import upload_lut
+        from volray.addon.render.textures import upload_lut
 
         for run in range(args.runs):
             t0 = time.perf_counter()
@@ -74,7 +75,8 @@ def main(argv=None):
             rgba = np.ascontiguousarray(table.as_rgba32()).ravel()
             gpu.types.GPUTexture((256, 256), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba))
             t6 = time.perf_counter()
-            for key, dt in zip(timings, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t6 - t0)):
+            for key, dt in zip(timings, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t6 - t0),
+                               strict=True):
                 timings[key].append(dt)
 
     class BenchEngine(bpy.types.RenderEngine):
@@ -114,8 +116,8 @@ def main(argv=None):
         t0 = time.perf_counter()
         bpy.ops.render.render()
         frames["frame_after_change"].append(time.perf_counter() - t0)
-    if engine.last_render_error:
-        raise RuntimeError(engine.last_render_error)
+    if session.current().last_render.errors:
+        raise RuntimeError(session.current().last_render.errors)
 
     print(f"VolRay TF latency, median of {args.runs} runs (ms):")
     for key, values in {**timings, **frames}.items():

@@ -11,6 +11,7 @@ import math
 import sys
 import time
 from pathlib import Path
+
 from volray.addon.io import tf_json
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +36,6 @@ def load_tf(spec: str):
 
 def build_scene(bpy, volray, sample: Path, size: int, tf):
     from volray.addon.blender import objects
-    from volray.addon.core import transfer_function
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
@@ -96,7 +96,7 @@ def main(argv=None) -> int:
     from tools.volray_dev import registered_extension
 
     volray = registered_extension()
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -111,11 +111,12 @@ def main(argv=None) -> int:
     for stale in (exr, png):
         stale.unlink(missing_ok=True)
     render(bpy, scene, exr, png)
-    if engine.last_render_error or not exr.exists():
-        reason = "; ".join(engine.last_render_error) or "no EXR was written"
+    last = session.current().last_render
+    if last.errors or not exr.exists():
+        reason = "; ".join(last.errors) or "no EXR was written"
         print(f"volray demo: render failed: {reason}", file=sys.stderr)
         return 1
-    stats = engine.last_render_stats
+    stats = last.stats
     total = time.perf_counter() - start
     print(f"VolRay demo: {sample.name} ({stats['width']}x{stats['height']}, step {scene.volray.step_voxels} voxel)")
     print(f"  EXR: {exr}")

@@ -4,8 +4,8 @@
     .venv/bin/python -m tools.soak --cycles 10 --frames 40
 
 Measured after every cycle or frame: the process RSS (``VmRSS``), Python's tracked-object count, the live
-``gpu.types`` objects (textures, shaders, uniform buffers, frame buffers) reachable from Python, ``gpu_cache.stats()``
-and the number of ``bpy.app.handlers`` entries. Three phases:
+``gpu.types`` objects (textures, shaders, uniform buffers, frame buffers) reachable from Python, the session's
+``resources.stats()`` and the number of ``bpy.app.handlers`` entries. Three phases:
 
 * ``cycles``: register, render one frame, unregister; after unregister nothing of VolRay may remain;
 * ``steady``: one registered extension, frames rendered through ``bpy.ops.render.render`` with the VOLRAY engine
@@ -35,10 +35,10 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import bpy
+import bpy  # noqa: E402 (after the path setup above, like every import below)
 
-from tools.volray_dev import registered_extension, unregister_extension
-from volray.addon.io import tf_json
+from tools.volray_dev import registered_extension, unregister_extension  # noqa: E402
+from volray.addon.io import tf_json  # noqa: E402
 
 #: Bounds the soak (and the test) hold VolRay to.
 RSS_GROWTH_MIB = 30.0  # after warm-up, over the steady frames
@@ -86,26 +86,34 @@ def gpu_objects() -> dict:
     return {name: counts.get(name, 0) for name in GPU_TYPES}
 
 
+def _session():
+    """The loaded extension's session, or None before the package was imported (nothing to count then)."""
+    module = sys.modules.get("volray.addon.blender.session")
+    return None if module is None else module.current()
+
+
 def handler_counts() -> dict:
     """Entries in all ``bpy.app.handlers`` lists, VolRay's among them, and whether its viewport overlay is on.
 
+    VolRay's app handlers are counted in Blender's lists (by the module that defined them), not in the session's
+    own records, so a handler the session lost track of still shows. The overlay is the session's draw handler.
     The total is informative only: Blender's own ``pose_library`` add-on appends a load_pre and a load_post handler
     on every ``read_factory_settings`` (bpy 5.0 and 5.3), so it grows with file resets whatever VolRay does.
     """
     lists = [getattr(bpy.app.handlers, name) for name in dir(bpy.app.handlers)
              if not name.startswith("_") and isinstance(getattr(bpy.app.handlers, name), list)]
     volray = sum(1 for handlers in lists for fn in handlers if getattr(fn, "__module__", "").startswith("volray"))
-    viewport = sys.modules.get("volray.addon.blender.viewport")
-    overlay = int(getattr(viewport, "_overlay_handle", None) is not None)
+    session = _session()
+    overlay = session.handlers.counts()["draw"] if session is not None else 0
     return {"total": sum(len(h) for h in lists), "volray": volray, "overlay": overlay}
 
 
 def cache_stats() -> dict:
-    module = sys.modules.get("volray.addon.render.resource_cache")
-    if module is None:
+    session = _session()
+    if session is None:
         return {"volumes": 0, "luts": 0, "tables": 0, "shaders": 0, "volume_bytes": 0, "data": 0}
-    data = module._data_cache  # the CPU arrays (DataCache); read without creating it
-    return {**module.stats(), "data": len(data) if data is not None else 0}
+    resources = session.resources
+    return {**resources.stats(), "data": len(resources.data_cache)}  # data: the CPU arrays (DataCache)
 
 
 def measure(phase: str, step: int, seconds: float = 0.0, error: str = "") -> dict:
@@ -153,6 +161,7 @@ def tf_text(k: int) -> str:
 def build_scene(folder: Path, size: int = 64):
     """Empty file with one VolRay object and a camera looking at it; returns the object."""
     from mathutils import Vector
+
     from volray.addon.blender import objects
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -171,14 +180,14 @@ def build_scene(folder: Path, size: int = 64):
 
 def render() -> tuple[float, str]:
     """One frame through the engine; (seconds, error message or '')."""
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     start = time.perf_counter()
     try:
         bpy.ops.render.render()
     except RuntimeError as exc:
         return time.perf_counter() - start, str(exc)
-    return time.perf_counter() - start, "; ".join(engine.last_render_error)
+    return time.perf_counter() - start, "; ".join(session.current().last_render.errors)
 
 
 # -- phases -----------------------------------------------------------------------------------------------------

@@ -1,30 +1,22 @@
 """The VOLRAY render engine: F12 / background batch via ``render()``, viewport via ``view_draw()``.
 
-Both call the same renderer core (``gpu_renderer.render_frame``) with the camera's matrices.
+Both draw through ``scene_draw.draw_scene`` with the camera's matrices. What a final render leaves
+(statistics, errors, captured passes) goes to the session's ``last_render``.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import bpy
 import numpy as np
 
-from ..render import renderer as gpu_renderer
-from . import scene_volumes
 from ..core.camera import as_matrix
+from ..core.version import volray_version
+from . import scene_volumes, session, viewport
+from .scene_draw import SEED_PROPERTY, draw_scene, jitter_seed
 
-#: Statistics and error of the last final render in this process (read by the demo, CLI and tests):
-#: ``bpy.ops.render.render()`` returns FINISHED even when an engine reports an error.
-last_render_stats: dict = {}
-last_render_error: list = []
-#: Batch rendering (tools/batch_render.py) sets this to get the last frame's passes as arrays in
-#: ``last_render_passes`` ('color' [H, W, 4], 'depth' [H, W] Blender Z, 'samples' [H, W]; row 0 at the bottom).
-capture_passes: bool = False
-last_render_passes: dict = {}
-#: Scene ID property added to the frame number to seed the jitter (``volray render --seed``; 0 when absent).
-SEED_PROPERTY = "volray_jitter_seed_offset"
+__all__ = ["VolRayRenderEngine", "SEED_PROPERTY", "SAMPLES_PASS", "render_size", "camera_matrices", "camera_depth"]
 
 #: Diagnostic pass: volume samples classified per pixel (skipped empty space is not counted).
 SAMPLES_PASS = "VolRay Samples"
@@ -56,24 +48,6 @@ def camera_depth(ray_t: np.ndarray, view, projection) -> np.ndarray:
     return np.where(ray_t >= 0.0, -eye_z, 1e10).astype(np.float32)
 
 
-def draw_scene(depsgraph, view, projection, width, height, viewport: bool) -> gpu_renderer.FrameResult:
-    """The one drawing function for render(), view_draw() and the viewport overlay."""
-    return draw_scene_items(depsgraph, view, projection, width, height, viewport)
-
-
-def draw_scene_items(depsgraph, view, projection, width, height, viewport: bool, scene_depth=None):
-    """``draw_scene`` with an optional depth texture of opaque geometry that ends the rays."""
-    scene = depsgraph.scene
-    items, step_world = scene_volumes.collect_draw_items(depsgraph, scene.volray.step_voxels, view, projection)
-    if scene_depth is not None:
-        items = gpu_renderer.with_scene_depth(items, scene_depth)
-    march = scene_volumes.march_settings(scene, step_world, viewport)
-    march = _with_seed_offset(march, scene)
-    frame = gpu_renderer.render_frame(items, view, projection, width, height, march)
-    frame.stats.update(step_world=step_world, volumes=len(items), warnings=list(scene_volumes.last_warnings))
-    return frame
-
-
 class VolRayRenderEngine(bpy.types.RenderEngine):
     bl_idname = "VOLRAY"
     bl_label = "VolRay"
@@ -82,12 +56,13 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
     bl_use_postprocess = True
 
     def _fail(self, message: str):
-        last_render_error.append(message)
+        session.current().last_render.errors.append(message)
         self.report({"ERROR"}, f"VolRay: {message}")
 
     def render(self, depsgraph):
-        last_render_stats.clear()
-        last_render_error.clear()
+        last = session.current().last_render
+        last.stats.clear()
+        last.errors.clear()
         scene = depsgraph.scene
         width, height = render_size(scene)
         if scene.camera is None:
@@ -115,9 +90,9 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         self.update_progress(1.0)
         # Reading, table baking, GPU upload and read-back: the draw's time outside ray casting and compiling.
         setup_seconds = max(draw_seconds - frame.seconds - frame.stats.get("compile_seconds", 0.0), 0.0)
-        last_render_stats.update(seconds=frame.seconds, samples=frame.total_samples,
-                                 truncated_rays=frame.truncated_rays, width=width, height=height,
-                                 draw_seconds=draw_seconds, setup_seconds=setup_seconds, **frame.stats)
+        last.stats.update(seconds=frame.seconds, samples=frame.total_samples, truncated_rays=frame.truncated_rays,
+                          width=width, height=height, draw_seconds=draw_seconds, setup_seconds=setup_seconds,
+                          **frame.stats)
         if frame.truncated_rays:
             self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays hit the step limit; "
                                      "raise the step or Max Steps")
@@ -148,40 +123,30 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         stamped = self.get_result()  # the frame's whole result: its stamp data goes into Blender's files
         for name, value in (stamp_fields or {}).items():
             stamped.stamp_data_add_field(name, value)  # written when Output > Metadata has any field on
-        last_render_passes.clear()
-        if capture_passes:
-            last_render_passes.update(color=frame.color, depth=depth, samples=frame.samples)
+        state = session.current()
+        state.last_render.passes.clear()
+        if state.capture_passes:
+            state.last_render.passes.update(color=frame.color, depth=depth, samples=frame.samples)
 
     def view_update(self, context, depsgraph):
         pass
 
     def view_draw(self, context, depsgraph):
-        from . import viewport
-
         viewport.draw_rendered_view(self, context, depsgraph)
-
-
-def _with_seed_offset(march, scene):
-    """Jitter seed = frame + the scene's ``SEED_PROPERTY`` (``volray render --seed``)."""
-    offset = int(scene.get(SEED_PROPERTY, 0))
-    return replace(march, jitter_seed=march.jitter_seed + offset) if offset else march
 
 
 def _stamp_fields(depsgraph, frame) -> dict:
     """VolRay's metadata for the image files Blender writes (no timings, so files can be bit-identical)."""
-    from ..batch import volray_version
-
     scene = depsgraph.scene
     modes, hashes = [], []
     for obj, matrix_world in scene_volumes.volray_objects(depsgraph):
-        loaded = scene_volumes._load(obj, matrix_world)  # from the data cache: the draw just read it
+        loaded = scene_volumes.load_object(obj, matrix_world)  # from the data cache: the draw just read it
         modes.append(obj.volray.mode)
         hashes.append(scene_volumes.object_tf(obj, loaded.volume, loaded.key).content_hash())
-    seed = scene.frame_current + int(scene.get(SEED_PROPERTY, 0))
     return {"VolRay Version": volray_version(), "VolRay Engine": "gpu", "VolRay Mode": ",".join(modes),
             "VolRay TF Hash": ",".join(hashes), "VolRay Step": f"{scene.volray.step_voxels:g} voxels",
             "VolRay Step World": repr(float(frame.stats.get("step_world", 0.0))),
-            "VolRay Jitter": f"seed {seed}" if scene.volray.jitter else "off"}
+            "VolRay Jitter": f"seed {jitter_seed(scene)}" if scene.volray.jitter else "off"}
 
 
 def get_panels():

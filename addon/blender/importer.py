@@ -1,10 +1,10 @@
 """Importing volumes as VolRay objects, as plain Python functions for scripts and batch jobs (bpy glue).
 
-The File > Import operators (``operators/import_ops.py``) call these; so can any script::
+The File > Import operators (``operators/import_volume.py``) call these; so can any script::
 
     import bpy
-    from bl_ext.user_default.volray.addon.import_volume import import_volume   # in Blender
-    # (in a bpy-module process loaded by tools/volray_dev.py: from volray.addon.import_volume import ...)
+    from bl_ext.user_default.volray.addon.blender.importer import import_volume   # in Blender
+    # (in a bpy-module process loaded by tools/volray_dev.py: from volray.addon.blender.importer import ...)
 
     ct = import_volume("/data/head_256x256x113_uint16.raw")                  # layout from the name
     mri = import_volume("/data/knee.raw", raw_options={"shape": (320, 320, 40), "dtype": "int16",
@@ -26,11 +26,9 @@ from pathlib import Path
 
 import bpy
 
-from ..render import resource_cache
-from . import objects
-from ..io import sequence_frames
-from ..io import formats, raw, vdb
+from ..io import formats, raw, sequence_frames, vdb
 from ..io.errors import VolumeReadError
+from . import objects, session
 
 __all__ = ["ImportResult", "VolumeImportWarning", "import_volume", "import_volume_report", "read_options_for",
            "use_volray_for_volume_object"]
@@ -165,7 +163,7 @@ def import_volume_report(path, collection=None, *, name=None, raw_options=None, 
         read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), frame_offset, frame_mode)
     options, settings = read_options_for(read_path, raw_options=raw_options, grid=grid, nonfinite=nonfinite,
                                          memory_budget_bytes=memory_budget_bytes, downsample=downsample)
-    _key, volume = resource_cache.data_cache().get(read_path, options)  # every read error happens here
+    _key, volume = session.current().resources.data_cache.get(read_path, options)  # every read error is here
     if sequence:
         settings.update(use_sequence=True, frame_offset=int(frame_offset), frame_mode=str(frame_mode).lower())
     name = name or _object_name(Path(abs_path), seq)
@@ -243,14 +241,15 @@ def use_volray_for_volume_object(obj, *, grid=None, nonfinite="zero", memory_bud
     notes = []
     read_path = abs_path
     if data.is_sequence:
-        offset, mode, note = sequence_frames.from_blender_volume(data.frame_start, data.frame_offset, data.sequence_mode)
+        offset, mode, note = sequence_frames.from_blender_volume(data.frame_start, data.frame_offset,
+                                                                 data.sequence_mode)
         settings.update(frame_offset=offset, frame_mode=mode)
         if note:
             notes.append(("INFO", f"VolRay: {obj.name}: {note}"))
         read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), offset, mode)
     options, implied = read_options_for(read_path, grid=grid, nonfinite=nonfinite,
                                         memory_budget_bytes=memory_budget_bytes, downsample=downsample)
-    _key, volume = resource_cache.data_cache().get(read_path, options)
+    _key, volume = session.current().resources.data_cache.get(read_path, options)
     settings.update(implied)
     objects.apply_settings(obj, data.filepath, options, obj.volray.tf_json, **settings)
     return _messages(obj.name, volume) + notes

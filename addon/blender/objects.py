@@ -17,7 +17,7 @@ import json
 import bpy
 import numpy as np
 
-from ..render import resource_cache
+from . import session
 
 
 def _box_mesh(name: str, texture_to_object: np.ndarray):
@@ -75,7 +75,7 @@ def create_volume_object(collection, name: str, path: str, options: dict, tf_jso
         Other ``VolRayObjectSettings`` values (``mode``, ``isovalue``, ``use_sequence``, ``frame_offset`` ...).
     """
     if volume is None:
-        _key, volume = resource_cache.data_cache().get(read_path or bpy.path.abspath(path), options)
+        _key, volume = session.current().resources.data_cache.get(read_path or bpy.path.abspath(path), options)
     mesh = _box_mesh(name, volume.texture_to_object)
     try:
         obj = bpy.data.objects.new(name, mesh)

@@ -8,14 +8,13 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from ..core.choices import OBJECT_FRAME_MODES, RENDER_MODES, enum_items
+from .tf_tree import TREE_IDNAME
 
 MODE_ITEMS = enum_items(RENDER_MODES)
 FRAME_MODE_ITEMS = enum_items(OBJECT_FRAME_MODES)
 
 
 def _is_tf_tree(_settings, tree):
-    from .tf_tree import TREE_IDNAME
-
     return tree.bl_idname == TREE_IDNAME
 
 
@@ -70,7 +69,7 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
                     "per visible sample; off costs nothing)",
         default=False,
     )
-    # Time series (addon/sequences.py): the source path is one member or a #### pattern of a numbered sequence.
+    # Time series (addon/io/sequence_frames.py): the source path is one member or a #### pattern of a numbered sequence.
     use_sequence: BoolProperty(
         name="Sequence",
         description="The source is one file of a numbered sequence (smoke_0001.vdb ...); the file drawn follows "

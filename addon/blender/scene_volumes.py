@@ -1,7 +1,7 @@
 """Turns the VolRay objects of an evaluated scene into draw items (bpy glue, thin).
 
-Reads Blender properties into plain values and calls the core: the data cache, the TF
-model and the GPU cache.
+Reads Blender properties into plain values and calls the layers below: the session's data and
+GPU caches, the TF model and ``render.draw_items``.
 """
 
 from __future__ import annotations
@@ -11,10 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..render import resource_cache
 from ..core.camera import as_matrix
-from ..render.params import MarchSettings
 from ..io import tf_json
+from ..render import draw_items
+from ..render.params import MarchSettings
+from . import session, tf_tree
 
 
 class SceneVolumeError(RuntimeError):
@@ -51,7 +52,7 @@ def _default_tf(volume, key=None):
         lo, hi = windowing.data_range(volume.array, percentiles=(0.5, 99.5))
         return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
 
-    return make() if key is None else resource_cache.cached("default_tf", key, make)
+    return make() if key is None else session.current().resources.cached("default_tf", key, make)
 
 
 def object_tf(obj, volume, key=None):
@@ -60,13 +61,10 @@ def object_tf(obj, volume, key=None):
     A tree that became invalid renders with the last TF it evaluated to (its nodes show the
     message); one that was never valid is an error.
     """
-    from ..core import transfer_function
 
     tree = obj.volray.tf_tree
     if tree is not None:
-        from . import tf_tree as tf_nodes
-
-        tf, error = tf_nodes.tree_tf_or_last_valid(tree)
+        tf, error = tf_tree.tree_tf_or_last_valid(tree)
         if tf is None:
             raise SceneVolumeError(f"{obj.name}: its VolRay transfer-function tree {tree.name!r} is invalid "
                                    f"({error}); fix the node it names")
@@ -76,14 +74,16 @@ def object_tf(obj, volume, key=None):
         return _default_tf(volume, key)
     try:
         # Parsed once per distinct text, not at every redraw (the TF object memoises its hash too).
-        return resource_cache.cached("tf_json", text, lambda: tf_json.from_json(text))
+        return session.current().resources.cached("tf_json", text, lambda: tf_json.from_json(text))
     except ValueError as exc:
         raise SceneVolumeError(f"{obj.name}: its VolRay transfer function is invalid ({exc}); "
                                "reset it from a preset") from exc
 
 
 @dataclass
-class _SceneVolume:
+class SceneVolume:
+    """One VolRay object of a scene with its data, read through the data cache."""
+
     obj: object
     matrix_world: np.ndarray
     key: tuple
@@ -99,7 +99,7 @@ def _scene_frame() -> int:
     return int(scene.frame_current) if scene is not None else 1
 
 
-def _load(obj, matrix_world, frame: int | None = None) -> _SceneVolume:
+def load_object(obj, matrix_world, frame: int | None = None) -> SceneVolume:
     """Read (through the data cache) the file an object draws; for a sequence, only the current frame's file.
 
     ``frame`` defaults to the context scene's current frame.
@@ -126,10 +126,10 @@ def _load(obj, matrix_world, frame: int | None = None) -> _SceneVolume:
             raise SceneVolumeError(f"{obj.name}: cannot follow the sequence {path!r}: {exc}; fix the object's "
                                    "VolRay source path or its frame settings") from exc
     try:
-        key, volume = resource_cache.data_cache().get(path, options)
+        key, volume = session.current().resources.data_cache.get(path, options)
     except (OSError, ValueError) as exc:
         raise SceneVolumeError(f"{obj.name}: cannot read {path!r}: {exc}") from exc
-    return _SceneVolume(obj, matrix_world, key, volume, world_voxel_length(matrix_world, volume.index_to_object))
+    return SceneVolume(obj, matrix_world, key, volume, world_voxel_length(matrix_world, volume.index_to_object))
 
 
 def object_features(obj_settings, render_settings, tf=None) -> tuple:
@@ -150,21 +150,16 @@ def object_features(obj_settings, render_settings, tf=None) -> tuple:
     return tuple(features)
 
 
-#: Warnings of the last collect_draw_items (e.g. a downsampled volume); the engine reports them.
-last_warnings: list = []
-
-
-def _draw_items(sv: _SceneVolume, render_settings, step_world: float, view, projection) -> list:
-    from ..render import renderer
-
+def _draw_items(sv: SceneVolume, render_settings, step_world: float, view, projection) -> list:
+    state = session.current()
     settings = sv.obj.volray
     tf = object_tf(sv.obj, sv.volume, sv.key)
-    limits = renderer.Limits(render_settings.max_texture_size, render_settings.gpu_memory_mb * (1 << 20))
-    return renderer.prepare_items(
+    limits = draw_items.Limits(render_settings.max_texture_size, render_settings.gpu_memory_mb * (1 << 20))
+    return draw_items.prepare_items(
         sv.volume.array, sv.matrix_world @ sv.volume.texture_to_object, tf, step_world=step_world,
         voxel_size=sv.world_voxel, mode=settings.mode, features=object_features(settings, render_settings, tf),
         isovalue=settings.isovalue, data_key=sv.key, view=view, projection=projection, limits=limits,
-        resources=resource_cache, warnings=last_warnings, name=sv.obj.name)
+        resources=state.resources, warnings=state.scene_warnings, name=sv.obj.name)
 
 
 def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None):
@@ -172,12 +167,13 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
 
     The step is ``step_voxels`` times the smallest world voxel length over the volumes, so
     every volume is sampled at least that finely. ``view`` and ``projection`` order the bricks
-    of volumes too large for one texture.
+    of volumes too large for one texture. The draw's warnings go to the session's ``scene_warnings``.
     """
-    last_warnings.clear()
-    resource_cache.begin_draw()
+    state = session.current()
+    state.scene_warnings.clear()
+    state.resources.begin_draw()
     frame = depsgraph.scene.frame_current  # the evaluated scene's frame, also in batch and farm renders
-    volumes = [_load(obj, matrix_world, frame) for obj, matrix_world in volray_objects(depsgraph)]
+    volumes = [load_object(obj, matrix_world, frame) for obj, matrix_world in volray_objects(depsgraph)]
     step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
     render_settings = depsgraph.scene.volray
     view = np.eye(4) if view is None else view
@@ -185,7 +181,7 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
     items = []
     for sv in volumes:
         items += _draw_items(sv, render_settings, step_world, view, projection)
-    resource_cache.end_draw()
+    state.resources.end_draw()
     return items, step_world
 
 

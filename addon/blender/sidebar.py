@@ -4,31 +4,20 @@ histogram picture, presets, files) and the render settings.
 The histogram picture is built by ``histogram_image.histogram_image`` and shown through a
 ``bpy.utils.previews`` icon (not an ID, so nothing is written to the .blend and writing its
 pixels is allowed while drawing). It is rebuilt only when the histogram, the TF or the scale
-changed (``stats['histogram_images']``); the histogram itself is computed by operators, never
-by drawing.
+changed (the session's ``pictures.stats['histogram_images']`` counts rebuilds); the histogram
+itself is computed by operators, never by drawing.
 """
 
 from __future__ import annotations
 
 import bpy
 
-from . import tf_tree as tf_nodes
 from ..core import tf_graph as tfe
+from . import session
+from . import tf_tree as tf_nodes
+from .panels import draw_object_settings, draw_render_settings
 
 PICTURE_SIZE = 256  # previews are shown square; 256 columns = one per histogram bin
-
-stats = {"histogram_images": 0}
-_previews = None
-_picture_keys: dict = {}
-
-
-def _preview_collection():
-    global _previews
-    if _previews is None:
-        from bpy.utils import previews
-
-        _previews = previews.new()
-    return _previews
 
 
 def histogram_icon(obj, tf, log):
@@ -41,16 +30,17 @@ def histogram_icon(obj, tf, log):
     hist = tf_nodes.cached_histogram(obj)
     if hist is None or tf is None:
         return None
-    previews = _preview_collection()
+    pictures = session.current().pictures
+    previews = pictures.collection()
     name = f"volray_hist_{obj.name}"
     key = (id(hist), tf.content_hash(), bool(log))
     preview = previews.get(name) or previews.new(name)
-    if _picture_keys.get(name) != key:
-        stats["histogram_images"] += 1
+    if pictures.keys.get(name) != key:
+        pictures.stats["histogram_images"] += 1
         picture = histogram_image(hist, tf, PICTURE_SIZE, PICTURE_SIZE, log=log)
         preview.image_size = (PICTURE_SIZE, PICTURE_SIZE)
         preview.image_pixels_float[:] = picture.ravel()
-        _picture_keys[name] = key
+        pictures.keys[name] = key
     return preview.icon_id
 
 
@@ -109,8 +99,6 @@ def draw_histogram(layout, obj, tf, tree):
 
 
 def draw_render_panel(layout, context):
-    from .panels import draw_object_settings, draw_render_settings
-
     layout.use_property_split = True
     if context.object is not None and context.object.volray.is_volume:
         draw_object_settings(layout, context.object.volray)
@@ -150,12 +138,6 @@ def register():
 
 
 def unregister():
-    global _previews
     for cls in reversed(_CLASSES):
         bpy.utils.unregister_class(cls)
-    if _previews is not None:
-        from bpy.utils import previews
-
-        previews.remove(_previews)
-        _previews = None
-    _picture_keys.clear()
+    session.current().pictures.clear()  # its preview icons go with the panels that show them

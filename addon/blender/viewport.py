@@ -1,7 +1,8 @@
 """Viewport drawing: Rendered mode through the engine's ``view_draw``, and an overlay that shows
 VolRay volumes in Solid and Material Preview modes over the scene, hidden behind opaque
-geometry (rays end at the viewport's depth buffer). Both use the same ``draw_scene`` as F12;
+geometry (rays end at the viewport's depth buffer). Both use the same ``scene_draw`` as F12;
 the ray caster writes linear premultiplied RGBA and Blender's display transform is applied.
+The overlay's draw handler is added and removed through the session.
 """
 
 from __future__ import annotations
@@ -9,10 +10,10 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from . import scene_volumes
 from ..core.camera import as_matrix
-
-_overlay_handle = None
+from ..render import textures
+from . import scene_volumes, session
+from .scene_draw import draw_scene, draw_scene_items
 
 
 def viewport_matrices(context):
@@ -39,8 +40,6 @@ def _draw_linear_image(engine, scene, color: np.ndarray):
 
 def draw_rendered_view(engine, context, depsgraph):
     """``RenderEngine.view_draw``: the whole region, the engine's display transform."""
-    from .engine import draw_scene
-
     region = context.region
     view, projection = viewport_matrices(context)
     try:
@@ -60,16 +59,11 @@ def read_viewport_depth(width: int, height: int) -> np.ndarray:
     """The bound viewport framebuffer's depth, [H, W] in [0, 1], row 0 at the bottom."""
     import gpu
 
-    from ..render.renderer import buffer_to_array
-
     framebuffer = gpu.state.active_framebuffer_get()
-    return buffer_to_array(framebuffer.read_depth(0, 0, width, height), (height, width))
+    return textures.buffer_to_array(framebuffer.read_depth(0, 0, width, height), (height, width))
 
 
 def _draw_overlay():
-    from ..render import renderer
-    from .engine import draw_scene_items
-
     context = bpy.context
     if not overlay_wanted(context.space_data) or context.region_data is None:
         return
@@ -79,7 +73,7 @@ def _draw_overlay():
     region = context.region
     width, height = region.width, region.height
     view, projection = viewport_matrices(context)
-    depth = renderer.upload_scene_depth(read_viewport_depth(width, height))
+    depth = textures.upload_scene_depth(read_viewport_depth(width, height))
     try:
         frame = draw_scene_items(depsgraph, view, projection, width, height, viewport=True, scene_depth=depth)
     except scene_volumes.SceneVolumeError:
@@ -88,12 +82,8 @@ def _draw_overlay():
 
 
 def register():
-    global _overlay_handle
-    _overlay_handle = bpy.types.SpaceView3D.draw_handler_add(_draw_overlay, (), "WINDOW", "POST_VIEW")
+    session.current().handlers.add_draw(bpy.types.SpaceView3D, _draw_overlay, (), "WINDOW", "POST_VIEW")
 
 
 def unregister():
-    global _overlay_handle
-    if _overlay_handle is not None:
-        bpy.types.SpaceView3D.draw_handler_remove(_overlay_handle, "WINDOW")
-        _overlay_handle = None
+    session.current().handlers.remove_draw(_draw_overlay)

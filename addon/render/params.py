@@ -72,7 +72,8 @@ def _mat4(matrix: np.ndarray) -> Mat4:
 def pack_params(view, projection, width, height, texture_to_world, value_map, lut_domain, lut_size,
                 march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0,
                 occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), gradient_max=1.0, volume_size=(1, 1, 1),
-                brick_map=((1.0, 1.0, 1.0), (0.0, 0.0, 0.0)), brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))) -> VolrayParams:
+                brick_map=((1.0, 1.0, 1.0), (0.0, 0.0, 0.0)),
+                brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))) -> VolrayParams:
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is

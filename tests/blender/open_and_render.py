@@ -17,7 +17,7 @@ registered_extension()
 
 import bpy  # noqa: E402
 
-from volray.addon.blender import engine  #noqa: E402
+from volray.addon.blender import session  # noqa: E402
 
 blend, exr = sys.argv[1], sys.argv[2]
 bpy.ops.wm.open_mainfile(filepath=blend)
@@ -32,4 +32,5 @@ except RuntimeError as exc:  # background mode turns an engine's ERROR report in
     error = str(exc)
 objects = {obj.name: {"type": obj.type, "source_path": obj.volray.source_path}
            for obj in bpy.data.objects if obj.volray.is_volume}
-print("RESULT " + json.dumps({"error": error, "engine_errors": list(engine.last_render_error), "objects": objects}))
+engine_errors = list(session.current().last_render.errors)
+print("RESULT " + json.dumps({"error": error, "engine_errors": engine_errors, "objects": objects}))

@@ -7,10 +7,10 @@ inside the box. Tolerance 2e-5 away from the silhouette, 2e-3 on it (float32 gra
 
 import math
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
 
-import bpy  # noqa: E402 (the tier conftest fails without it)
 from volray.addon.io import tf_json
 
 CHAT = (0.9, 0.5, 0.25)
@@ -78,22 +78,22 @@ def setup_scene(tmp_path, camera_location, camera_target, lens=35.0, ortho_scale
 
 
 def render_to_exr(scene, path):
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
-    assert not engine.last_render_error, engine.last_render_error
-    return read_exr_rgba(path), dict(engine.last_render_stats)
+    assert not session.current().last_render.errors, session.current().last_render.errors
+    return read_exr_rgba(path), dict(session.current().last_render.stats)
 
 
 def closed_form(scene, obj):
-    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
+    from volray.addon.blender import session
     from volray.addon.blender.engine import camera_matrices
-    from volray.addon.render.resource_cache import data_cache
+    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
 
     depsgraph = bpy.context.evaluated_depsgraph_get()
     view, projection = camera_matrices(depsgraph, scene.camera, W, H)
-    _key, volume = data_cache().get(bpy.path.abspath(obj.volray.source_path), {})
+    _key, volume = session.current().resources.data_cache.get(bpy.path.abspath(obj.volray.source_path), {})
     t2w = np.array(obj.matrix_world) @ volume.texture_to_object
     origins, dirs = pixel_rays(view, projection, W, H)
     t0, t1, hit = ray_box_intersect(*world_rays_to_texture(origins, dirs, t2w))
@@ -131,25 +131,25 @@ def test_engine_renders_closed_form_box(volray, tmp_path, where):
 
 
 def test_missing_camera_reports_error_and_writes_nothing(volray, tmp_path):
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     scene.camera = None
     with pytest.raises(RuntimeError, match="camera"):
         bpy.ops.render.render(write_still=True)
     assert not (tmp_path / "none.exr").exists()
-    assert engine.last_render_error == [] or "camera" in engine.last_render_error[0]
+    assert session.current().last_render.errors == [] or "camera" in session.current().last_render.errors[0]
 
 
 def test_missing_file_reports_clear_error_and_keeps_object(volray, tmp_path):
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     scene, obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     obj.volray.source_path = str(tmp_path / "gone.nhdr")
     scene.render.filepath = str(tmp_path / "x.exr")
     with pytest.raises(RuntimeError, match="gone.nhdr"):  # background mode turns the report into an error
         bpy.ops.render.render(write_still=True)
-    assert engine.last_render_error and "source path" in engine.last_render_error[0]
+    assert session.current().last_render.errors and "source path" in session.current().last_render.errors[0]
     assert not (tmp_path / "x.exr").exists()
     assert bpy.data.objects.get("Box") is obj
 
@@ -169,11 +169,12 @@ def test_modes_render_through_engine(volray, tmp_path):
 
 
 def test_viewport_drawing_function_gives_render_pixels(volray, tmp_path):
-    """view_draw() and the overlay call engine.draw_scene with the view's matrices; with the
+    """view_draw() and the overlay call scene_draw.draw_scene with the view's matrices; with the
     camera's matrices it must give exactly the pixels F12 wrote (no viewport exists headless)."""
     from gpu_harness import run_on_gpu
 
-    from volray.addon.blender.engine import camera_matrices, draw_scene
+    from volray.addon.blender.engine import camera_matrices
+    from volray.addon.blender.scene_draw import draw_scene
 
     scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     scene.volray.jitter = scene.volray.jitter_viewport = False
@@ -204,10 +205,10 @@ def test_overlay_only_in_solid_and_material_preview(volray):
 
 def test_unchanged_scene_rebuilds_nothing(volray, tmp_path):
     """A second render of an unchanged scene parses, bakes and uploads nothing again."""
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
 
     scene, _obj = setup_scene(tmp_path, (4.0, -5.0, 3.0), (1.4, 0.7, 1.0))
     render_to_exr(scene, tmp_path / "a.exr")
-    before = dict(resource_cache.build_counts)
+    before = dict(session.current().resources.build_counts)
     render_to_exr(scene, tmp_path / "b.exr")
-    assert resource_cache.build_counts == before
+    assert session.current().resources.build_counts == before

@@ -15,16 +15,14 @@ import warnings
 from pathlib import Path
 from types import SimpleNamespace
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
+import reader_samples as rs  # tests/support, on the path once tests/conftest.py ran
 
-import bpy  # noqa: E402 (the tier conftest fails without it)
-
-ROOT = Path(__file__).resolve().parents[2]
-
-import reader_samples as rs  # noqa: E402
 from volray.addon.io import tf_json
 
+ROOT = Path(__file__).resolve().parents[2]
 W, H = 40, 32
 DATABLOCKS = ("objects", "meshes", "volumes", "images", "materials", "node_groups", "textures", "collections",
               "cameras")
@@ -66,11 +64,11 @@ def add_camera(target, distance=6.0):
 def render(path):
     from test_engine_render import read_exr_rgba
 
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     bpy.context.scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
-    assert not engine.last_render_error, engine.last_render_error
+    assert not session.current().last_render.errors, session.current().last_render.errors
     return read_exr_rgba(path)
 
 
@@ -78,7 +76,7 @@ def box_world(obj):
     """World corners (min, max) of the texture box VolRay draws for an object."""
     from volray.addon.blender import scene_volumes
 
-    loaded = scene_volumes._load(obj, np.array(obj.matrix_world))
+    loaded = scene_volumes.load_object(obj, np.array(obj.matrix_world))
     t2w = np.array(obj.matrix_world) @ loaded.volume.texture_to_object
     corners = np.array([t2w @ [x, y, z, 1.0] for x in (0, 1) for y in (0, 1) for z in (0, 1)])[:, :3]
     return corners.min(axis=0), corners.max(axis=0), loaded
@@ -201,8 +199,8 @@ def test_vdb_import_renders_with_object_transform(volray, tmp_path):
     """Volume object data is in the grid's world space: matrix_world @ index_to_object places the voxels."""
     from test_engine_render import assert_close
 
-    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
     from volray.addon.blender.engine import camera_matrices
+    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
 
     path = write_vdb_ones(tmp_path / "cube.vdb", offset=(0.3, -0.2, 0.1))
     assert bpy.ops.volray.import_vdb(filepath=str(path)) == {"FINISHED"}
@@ -262,9 +260,8 @@ def _reopen_and_render(blend, exr, frame=None):
 
 @pytest.mark.parametrize("kind", ["raw_relative", "vdb_absolute"])
 def test_save_reopen_in_new_process_renders_same_pixels(volray, tmp_path, kind):
-    from test_engine_render import read_exr_rgba
-
     from scenes import smooth_random_volume
+    from test_engine_render import read_exr_rgba
 
     data = tmp_path / "data"
     data.mkdir()
@@ -312,7 +309,7 @@ def test_save_reopen_in_new_process_renders_same_pixels(volray, tmp_path, kind):
 @pytest.fixture
 def counting_reader(monkeypatch):
     """Route the data cache through a reader that records every file it reads."""
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
     from volray.addon.io.data_cache import DataCache
     from volray.addon.io.formats import read_volume
 
@@ -322,7 +319,7 @@ def counting_reader(monkeypatch):
         reads.append(Path(path).name)
         return read_volume(path, **options)
 
-    monkeypatch.setattr(resource_cache, "_data_cache", DataCache(counting))
+    monkeypatch.setattr(session.current().resources, "data_cache", DataCache(counting))
     return reads
 
 
@@ -415,7 +412,7 @@ def test_vdb_written_by_blender_geometry_nodes(volray, tmp_path):
     tree.links.new(cube.outputs[0], out.inputs[0])
     lo, hi, res = (-1.0, 0.5, 0.25), (3.0, 2.0, 1.25), (8, 4, 3)
     cube.inputs["Min"].default_value, cube.inputs["Max"].default_value = lo, hi
-    for axis, n in zip("XYZ", res):
+    for axis, n in zip("XYZ", res, strict=True):
         cube.inputs[f"Resolution {axis}"].default_value = n
     gen = bpy.data.objects.new("Gen", bpy.data.volumes.new("Gen"))
     bpy.context.scene.collection.objects.link(gen)

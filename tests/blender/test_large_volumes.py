@@ -2,12 +2,10 @@
 the test so small data takes the same path): bricks give the one-texture image; other modes
 downsample with a warning that states the factor; nothing crashes, nothing is blank."""
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
-import pytest
-
 from scenes import smooth_random_volume, smooth_tf
 
-import bpy  # noqa: E402 (the tier conftest fails without it)
 from volray.addon.io import tf_json
 
 
@@ -23,7 +21,6 @@ def scene_with_volume(tmp_path, mode="composite"):
     from mathutils import Vector
 
     from volray.addon.blender import objects
-    from volray.addon.core import transfer_function as tfm
 
     scene = bpy.context.scene
     path = write_volume(tmp_path, smooth_random_volume())
@@ -42,15 +39,16 @@ def scene_with_volume(tmp_path, mode="composite"):
 
 
 def render(scene):
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
-    engine.capture_passes = True
+    state = session.current()
+    state.capture_passes = True
     try:
         bpy.ops.render.render()
     finally:
-        engine.capture_passes = False
-    assert not engine.last_render_error, engine.last_render_error
-    return engine.last_render_passes["color"].copy(), dict(engine.last_render_stats)
+        state.capture_passes = False
+    assert not state.last_render.errors, state.last_render.errors
+    return state.last_render.passes["color"].copy(), dict(state.last_render.stats)
 
 
 def test_bricks_through_the_engine_equal_one_texture(volray, tmp_path):
@@ -66,16 +64,17 @@ def test_bricks_through_the_engine_equal_one_texture(volray, tmp_path):
 
 def test_over_budget_bricks_are_streamed(volray, tmp_path):
     """72 x 64 x 64 float32 voxels (1.2 MiB) with a 1 MiB budget: drawn brick by brick, none kept."""
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
 
+    resources = session.current().resources
     scene, obj = scene_with_volume(tmp_path)
     obj.volray.source_path = str(write_volume(tmp_path, smooth_random_volume(shape=(64, 64, 72), seed=4)))
     whole, _ = render(scene)
-    resource_cache.free_all()
+    resources.free_all()
     scene.volray.gpu_memory_mb = 1
     streamed, stats = render(scene)
     assert stats["volumes"] >= 2
-    assert resource_cache.stats()["volumes"] == 0, "streamed bricks must not stay on the GPU"
+    assert resources.stats()["volumes"] == 0, "streamed bricks must not stay on the GPU"
     assert np.abs(streamed - whole).max() < 2e-5
 
 

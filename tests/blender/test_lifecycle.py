@@ -9,15 +9,14 @@ Bounds asserted (measured by ``tools.soak``, which runs 50 cycles and 2 x 200 fr
   less than 10 MiB (measured: under 1 MiB);
 * loading a file (``load_pre``) frees every cached GPU resource;
 * a deleted object's texture leaves the cache once the volume budget is spent (the LRU, with a lowered budget),
-  and after ``resource_cache.UNUSED_DRAWS`` draws without it; a replaced file's texture is released at once.
+  and after ``ResourceCache.unused_draws`` draws without it; a replaced file's texture is released at once.
 """
 
 import os
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
-
-import bpy  # noqa: E402 (the tier conftest fails without it)
 
 from tools import soak
 
@@ -51,14 +50,14 @@ def test_unregister_removes_types_and_handlers(volray):
 
 
 def test_many_frames_keep_gpu_objects_and_caches_constant(volray, tmp_path):
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
 
     rows = soak.render_frames(40, tmp_path, tf_every=1, mode_every=5, measure_every=5)
     assert all(not r["error"] for r in rows), [r["error"] for r in rows if r["error"]]
     assert soak.check_frames(rows, warmup=20, rss_bound=10.0) == []
     last = rows[-1]
     # The bounded caches were exercised: 40 TFs went through caches that keep MAX_PER_KIND of them.
-    assert last["cache_luts"] == resource_cache.MAX_PER_KIND
+    assert last["cache_luts"] == session.current().resources.max_per_kind
     assert last["cache_shaders"] == len(soak.MODES)
     assert last["GPUShader"] == len(soak.MODES)
     # Per-frame objects (uniform buffer, frame buffer) do not outlive the frame; cached textures are bounded.
@@ -67,30 +66,32 @@ def test_many_frames_keep_gpu_objects_and_caches_constant(volray, tmp_path):
 
 
 def test_file_load_frees_cached_gpu_resources(volray, tmp_path):
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
 
+    resources = session.current().resources
     soak.build_scene(tmp_path)
     blend = tmp_path / "scene.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     assert soak.render()[1] == ""
-    assert resource_cache.stats()["volumes"] == 1 and soak.gpu_objects()["GPUTexture"] > 0
+    assert resources.stats()["volumes"] == 1 and soak.gpu_objects()["GPUTexture"] > 0
     bpy.ops.wm.open_mainfile(filepath=str(blend))  # load_pre: everything of the previous file goes
-    assert resource_cache.stats() == {"volumes": 0, "luts": 0, "tables": 0, "shaders": 0, "volume_bytes": 0}
+    assert resources.stats() == {"volumes": 0, "luts": 0, "tables": 0, "shaders": 0, "volume_bytes": 0}
     assert soak.gpu_objects() == dict.fromkeys(soak.GPU_TYPES, 0)
     assert soak.render()[1] == ""  # and the reopened file renders, re-reading its data
-    assert resource_cache.stats()["volumes"] == 1
+    assert resources.stats()["volumes"] == 1
 
 
 def _frame_color():
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
-    engine.capture_passes = True
+    state = session.current()
+    state.capture_passes = True
     try:
         assert soak.render()[1] == ""
-        return np.array(engine.last_render_passes["color"])
+        return np.array(state.last_render.passes["color"])
     finally:
-        engine.capture_passes = False
-        engine.last_render_passes.clear()
+        state.capture_passes = False
+        state.last_render.passes.clear()
 
 
 def test_reloaded_file_renders_the_new_data(volray, tmp_path):
@@ -112,41 +113,41 @@ def test_replaced_data_file_behind_an_unchanged_header_is_read_again(volray, tmp
 
 
 def test_reloaded_file_replaces_its_texture_in_the_cache(volray, tmp_path):
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
 
     soak.build_scene(tmp_path)
     for seed in range(1, 4):
         soak.write_volume(tmp_path, seed=seed)
         assert soak.render()[1] == ""
-    assert resource_cache.stats()["volumes"] == 1
+    assert session.current().resources.stats()["volumes"] == 1
 
 
 def test_deleted_object_texture_leaves_the_cache(volray, tmp_path):
-    from volray.addon.render import resource_cache
-    from volray.addon.blender import objects
+    from volray.addon.blender import objects, session
 
+    resources = session.current().resources
     obj = soak.build_scene(tmp_path)
     assert soak.render()[1] == ""
     bpy.data.objects.remove(obj)
     other = soak.write_volume(tmp_path, name="other", seed=5)
     objects.create_volume_object(bpy.context.scene.collection, "Other", str(other), {}, tf_json=soak.tf_text(1))
-    for _ in range(resource_cache.MAX_PER_KIND + 1):  # "over time": more frames than any cache keeps entries
+    for _ in range(resources.max_per_kind + 1):  # "over time": more frames than any cache keeps entries
         assert soak.render()[1] == ""
-    assert resource_cache.stats()["volumes"] == 1
+    assert resources.stats()["volumes"] == 1
 
 
 def test_deleted_object_texture_ages_out_of_the_volume_lru(volray, tmp_path, monkeypatch):
-    from volray.addon.render import resource_cache
-    from volray.addon.blender import objects
+    from volray.addon.blender import objects, session
 
-    if not hasattr(resource_cache, "MAX_VOLUME_BYTES"):
-        pytest.skip("this gpu_cache has no volume budget")
+    resources = session.current().resources
+    if not hasattr(resources, "max_volume_bytes"):
+        pytest.skip("this resource cache has no volume budget")
     obj = soak.build_scene(tmp_path)
     assert soak.render()[1] == ""
-    old_keys = set(resource_cache._volumes)
-    monkeypatch.setattr(resource_cache, "MAX_VOLUME_BYTES", 1)  # one volume's worth: the LRU keeps only the last drawn
+    old_keys = set(resources.volume_keys())
+    monkeypatch.setattr(resources, "max_volume_bytes", 1)  # one volume's worth: the LRU keeps only the last drawn
     bpy.data.objects.remove(obj)
     other = soak.write_volume(tmp_path, name="other", seed=5)
     objects.create_volume_object(bpy.context.scene.collection, "Other", str(other), {}, tf_json=soak.tf_text(1))
     assert soak.render()[1] == ""
-    assert resource_cache.stats()["volumes"] == 1 and not old_keys & set(resource_cache._volumes)
+    assert resources.stats()["volumes"] == 1 and not old_keys & set(resources.volume_keys())

@@ -3,10 +3,9 @@ paths give the same image as plain ASCII paths, for the import operator, relativ
 
 import shutil
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
-
-import bpy  # noqa: E402 (the tier conftest fails without it)
 
 SIZE = 32
 N = 10
@@ -54,11 +53,12 @@ def setup_camera():
 
 def render_exr(path):
     import OpenEXR
-    from volray.addon.blender import engine
+
+    from volray.addon.blender import session
 
     bpy.context.scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
-    assert not engine.last_render_error, engine.last_render_error
+    assert not session.current().last_render.errors, session.current().last_render.errors
     with OpenEXR.File(str(path)) as f:
         return np.asarray(f.channels()["RGBA"].pixels, dtype=np.float32)
 

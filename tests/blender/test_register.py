@@ -33,27 +33,61 @@ def test_many_cycles_free_gpu_caches(volray):
     for _ in range(5):
         unregister_extension()
         registered_extension()
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
 
-    assert resource_cache.stats()["volumes"] == 0 and resource_cache.stats()["shaders"] == 0
+    stats = session.current().resources.stats()
+    assert stats["volumes"] == 0 and stats["shaders"] == 0
 
 
 def test_volume_cache_is_bounded_and_releases_by_path(volray, monkeypatch):
     """A time series must not keep one texture per frame: the cache is an LRU bounded by GPU bytes."""
     from types import SimpleNamespace
 
-    from volray.addon.render import resource_cache, renderer
+    from volray.addon.blender import session
+    from volray.addon.render import textures
 
-    resource_cache.free_all()
-    monkeypatch.setattr(renderer, "upload_volume", lambda array: SimpleNamespace(gpu_bytes=array.nbytes))
-    monkeypatch.setattr(resource_cache, "MAX_VOLUME_BYTES", 3000)
+    resources = session.current().resources
+    resources.free_all()
+    monkeypatch.setattr(textures, "upload_volume", lambda array: SimpleNamespace(gpu_bytes=array.nbytes))
+    monkeypatch.setattr(resources, "max_volume_bytes", 3000)
     import numpy as np
 
     block = np.zeros(1000, np.uint8)
     for frame in range(10):
-        resource_cache.gpu_volume((f"/data/smoke_{frame:04d}.vdb", 1000, 0, "{}"), block)
-    assert resource_cache.stats()["volumes"] == 3
-    assert resource_cache.release_volume("/data/smoke_0009.vdb") == 1
-    resource_cache.gpu_volume((("/data/ct.nhdr", 1, 0, "{}"), "brick", 16, 3, 0), block)
-    assert resource_cache.release_volume("/data/ct.nhdr") == 1
-    resource_cache.free_all()
+        resources.gpu_volume((f"/data/smoke_{frame:04d}.vdb", 1000, 0, "{}"), block)
+    assert resources.stats()["volumes"] == 3
+    assert resources.release_volume("/data/smoke_0009.vdb") == 1
+    resources.gpu_volume((("/data/ct.nhdr", 1, 0, "{}"), "brick", 16, 3, 0), block)
+    assert resources.release_volume("/data/ct.nhdr") == 1
+    resources.free_all()
+
+
+def test_the_session_adds_each_handler_once_and_removes_them_all(volray):
+    from tools.volray_dev import registered_extension, unregister_extension
+    from volray.addon.blender import session
+
+    def volray_handlers():
+        events = ("load_pre", "exit_pre", "depsgraph_update_post")
+        return {event: [fn.__name__ for fn in getattr(bpy.app.handlers, event)
+                        if getattr(fn, "__module__", "").startswith("volray")] for event in events}
+
+    def app_and_draw(counts):
+        return counts["app"], counts["draw"]
+
+    state = session.current()
+    expected = {"load_pre": ["_on_load_pre"], "exit_pre": ["_on_exit_pre"],
+                "depsgraph_update_post": ["on_depsgraph_update"]}
+    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (3, 1)
+    state.open()  # opening an open session again adds nothing
+    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (3, 1)
+    cli = state.handlers.counts()["cli"]
+    state.handlers.add_cli_command("volray_session_test", lambda argv: 0)
+    state.handlers.add_cli_command("volray_session_test", lambda argv: 0)
+    assert state.handlers.counts()["cli"] == cli + 1
+    unregister_extension()
+    try:
+        assert not state.is_open and state.handlers.counts() == {"app": 0, "draw": 0, "cli": 0}
+        assert volray_handlers() == dict.fromkeys(expected, [])
+    finally:
+        registered_extension()
+    assert session.current() is state and volray_handlers() == expected

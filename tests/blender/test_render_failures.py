@@ -2,17 +2,17 @@
 
 Failures simulated: a shader that does not compile (``gpu_shaders.glsl_source`` returns broken GLSL for one
 file), out of memory (the volume upload raises ``MemoryError``), a missing or corrupt data file, an invalid TF.
-Each must put the reason in ``engine.last_render_error`` and make ``bpy.ops.render.render`` raise
+Each must put the reason in the session's ``last_render.errors`` and make ``bpy.ops.render.render`` raise
 ``RuntimeError`` with it (background mode turns the engine's error report into one); the objects and their
 settings, and an output file written before, stay as they were; after the cause is removed the next render works.
 """
 
 import hashlib
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
 
-import bpy  # noqa: E402 (the tier conftest fails without it)
 from volray.addon.io import tf_json
 
 SIZE = 32
@@ -21,6 +21,7 @@ SIZE = 32
 @pytest.fixture
 def scene(volray, tmp_path):
     from mathutils import Vector
+
     from volray.addon.blender import objects
     from volray.addon.core import transfer_function as tfm
 
@@ -75,14 +76,14 @@ def render_still(scene, path):
 
 def assert_fails_cleanly(scene, tmp_path, expected):
     """Render a good frame, then the failing one to the same file: error reported, nothing changed."""
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     good = tmp_path / "still.exr"
     before = snapshot(scene)
     with pytest.raises(RuntimeError, match=expected):
         render_still(scene, good)
-    assert engine.last_render_error and expected.lower() in engine.last_render_error[0].lower(), \
-        engine.last_render_error
+    errors = session.current().last_render.errors
+    assert errors and expected.lower() in errors[0].lower(), errors
     assert snapshot(scene) == before
     return before
 
@@ -90,19 +91,19 @@ def assert_fails_cleanly(scene, tmp_path, expected):
 @pytest.fixture
 def earlier_frame(scene, tmp_path):
     """A frame rendered and written before the failure; its bytes and mtime must survive."""
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     path = tmp_path / "still.exr"
     render_still(scene, path)
-    assert not engine.last_render_error and path.is_file()
+    assert not session.current().last_render.errors and path.is_file()
     return path, file_digest(path)
 
 
 def render_works_again(scene, tmp_path):
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     render_still(scene, tmp_path / "after.exr")
-    assert not engine.last_render_error and (tmp_path / "after.exr").is_file()
+    assert not session.current().last_render.errors and (tmp_path / "after.exr").is_file()
 
 
 def test_shader_compile_error_is_reported(scene, tmp_path, earlier_frame, monkeypatch):
@@ -117,9 +118,10 @@ def test_shader_compile_error_is_reported(scene, tmp_path, earlier_frame, monkey
     gpu_shaders.free_shaders()
     monkeypatch.setattr(gpu_shaders, "glsl_source", broken)
     assert_fails_cleanly(scene, tmp_path, "rendering failed")
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
-    assert "shader" in engine.last_render_error[0].lower() or "compile" in engine.last_render_error[0].lower()
+    error = session.current().last_render.errors[0].lower()
+    assert "shader" in error or "compile" in error
     assert file_digest(earlier_frame[0]) == earlier_frame[1]
     assert gpu_shaders.compiled_variants() == []  # nothing broken was cached
     monkeypatch.setattr(gpu_shaders, "glsl_source", real)
@@ -127,30 +129,30 @@ def test_shader_compile_error_is_reported(scene, tmp_path, earlier_frame, monkey
 
 
 def test_out_of_memory_on_upload_is_reported(scene, tmp_path, earlier_frame, monkeypatch):
-    from volray.addon.render import resource_cache, renderer
+    from volray.addon.blender import session
+    from volray.addon.render import textures
 
     def no_memory(array):
         raise MemoryError(f"cannot allocate a {array.nbytes}-byte 3D texture")
 
-    resource_cache.free_all()  # the earlier frame's texture would be reused
-    monkeypatch.setattr(renderer, "upload_volume", no_memory)
+    session.current().resources.free_all()  # the earlier frame's texture would be reused
+    monkeypatch.setattr(textures, "upload_volume", no_memory)
     assert_fails_cleanly(scene, tmp_path, "MemoryError: cannot allocate")
-    assert resource_cache.stats()["volumes"] == 0  # no half-made entry is cached
+    assert session.current().resources.stats()["volumes"] == 0  # no half-made entry is cached
     assert file_digest(earlier_frame[0]) == earlier_frame[1]
     monkeypatch.undo()
     render_works_again(scene, tmp_path)
 
 
 def test_missing_data_file_is_reported(scene, tmp_path, earlier_frame):
-    from volray.addon.render import resource_cache
+    from volray.addon.blender import session
 
-    resource_cache.free_all()
+    session.current().resources.free_all()
     data = tmp_path / "vol.raw"
     data.rename(tmp_path / "moved.raw")
     assert_fails_cleanly(scene, tmp_path, "vol.raw")
-    from volray.addon.blender import engine
-
-    assert "does not exist" in engine.last_render_error[0] and "Vol" in engine.last_render_error[0]
+    error = session.current().last_render.errors[0]
+    assert "does not exist" in error and "Vol" in error
     assert file_digest(earlier_frame[0]) == earlier_frame[1]
     (tmp_path / "moved.raw").rename(data)
     render_works_again(scene, tmp_path)

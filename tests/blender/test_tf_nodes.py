@@ -5,10 +5,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
 
-import bpy  # noqa: E402 (the tier conftest fails without it)
 from volray.addon.io import tf_json
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -123,7 +123,8 @@ def test_gradient_node_sets_the_flag_only_when_connected(tree):
 
 
 def test_errors_show_on_the_node_and_rendering_keeps_the_last_valid_tf(vol, tree):
-    from volray.addon.blender import scene_volumes, tf_tree as tf_nodes
+    from volray.addon.blender import scene_volumes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     good = tf_nodes.tree_tf(tree)
     cmap = tree.nodes["Colour Map"]
@@ -141,7 +142,8 @@ def test_errors_show_on_the_node_and_rendering_keeps_the_last_valid_tf(vol, tree
 
 
 def test_never_valid_tree_is_a_clear_render_error(vol):
-    from volray.addon.blender import scene_volumes, tf_tree as tf_nodes
+    from volray.addon.blender import scene_volumes
+    from volray.addon.blender import tf_tree as tf_nodes
 
     empty = bpy.data.node_groups.new("Empty", tf_nodes.TREE_IDNAME)
     vol.volray.tf_tree = empty
@@ -150,7 +152,8 @@ def test_never_valid_tree_is_a_clear_render_error(vol):
 
 
 def test_tf_tree_pointer_offers_only_tf_trees(vol):
-    from volray.addon.blender import properties, tf_tree as tf_nodes
+    from volray.addon.blender import properties
+    from volray.addon.blender import tf_tree as tf_nodes
 
     # The poll filters what the UI offers (Python assignment is not checked by Blender).
     shader = bpy.data.node_groups.new("Shader", "ShaderNodeTree")
@@ -159,17 +162,19 @@ def test_tf_tree_pointer_offers_only_tf_trees(vol):
 
 
 def test_cache_no_reevaluation_without_change(tree):
+    from volray.addon.blender import session
     from volray.addon.blender import tf_tree as tf_nodes
 
+    stats = session.current().tf_evaluations.stats
     tf_nodes.tree_tf(tree)
-    before = dict(tf_nodes.stats)
+    before = dict(stats)
     for _ in range(5):
         tf_nodes.tree_tf(tree)
-    assert tf_nodes.stats["evaluations"] == before["evaluations"]
-    assert tf_nodes.stats["cache_hits"] == before["cache_hits"] + 5
+    assert stats["evaluations"] == before["evaluations"]
+    assert stats["cache_hits"] == before["cache_hits"] + 5
     tf_nodes.set_curve_points(tree.nodes["Opacity"].mapping, [(0.0, 0.0), (1.0, 0.5)])  # helper edit, no callback
     tf_nodes.tree_tf(tree)
-    assert tf_nodes.stats["evaluations"] == before["evaluations"] + 1
+    assert stats["evaluations"] == before["evaluations"] + 1
 
 
 def setup_camera(scene, size=(24, 20)):
@@ -190,19 +195,19 @@ def setup_camera(scene, size=(24, 20)):
 def render_exr(scene, path):
     import OpenEXR
 
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
     settings = scene.render.image_settings
     settings.file_format, settings.color_mode, settings.color_depth = "OPEN_EXR", "RGBA", "32"
     scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
-    assert not engine.last_render_error, engine.last_render_error
+    assert not session.current().last_render.errors, session.current().last_render.errors
     with OpenEXR.File(str(path)) as f:
         return np.asarray(f.channels()["RGBA"].pixels, dtype=np.float32)
 
 
 def test_bake_runs_once_per_change_not_per_draw(tree, tmp_path, monkeypatch):
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
     from volray.addon.core import transfer_function
 
     bakes = []
@@ -213,7 +218,7 @@ def test_bake_runs_once_per_change_not_per_draw(tree, tmp_path, monkeypatch):
     setup_camera(scene, (8, 6))
     for _ in range(3):
         bpy.ops.render.render()
-        assert not engine.last_render_error, engine.last_render_error
+        assert not session.current().last_render.errors, session.current().last_render.errors
     assert len(bakes) == 1
     tree.nodes["Window"].hi = 50.0
     for _ in range(2):
@@ -258,7 +263,6 @@ def test_undo_restores_the_previous_tf(tree):
 
 def test_saved_blend_reopens_with_the_same_tf_in_a_new_process(tree, tmp_path):
     from volray.addon.blender import tf_tree as tf_nodes
-    from volray.addon.core import transfer_function
 
     tf_nodes.set_curve_points(tree.nodes["Opacity"].mapping, [(0.0, 0.0), (0.3, 0.7), (1.0, 0.2)])
     tree.nodes["Colour Map"].colormap = "CUSTOM"
@@ -408,19 +412,20 @@ def test_node_draw_buttons(tree):
 
 
 def test_panel_draw_and_histogram_picture_rebuilds_only_on_change(vol, tree):
-    from volray.addon.blender import tf_tree as tf_nodes, sidebar
+    from volray.addon.blender import session, sidebar
 
+    pictures, tf_stats = session.current().pictures.stats, session.current().tf_evaluations.stats
     log = []
     sidebar.draw_tf_panel(Recorder(log), bpy.context)
     assert any(e[0] == "template_icon" for e in log)
-    built = sidebar.stats["histogram_images"]
-    evaluations = tf_nodes.stats["evaluations"]
+    built = pictures["histogram_images"]
+    evaluations = tf_stats["evaluations"]
     for _ in range(3):
         sidebar.draw_tf_panel(Recorder([]), bpy.context)
-    assert sidebar.stats["histogram_images"] == built and tf_nodes.stats["evaluations"] == evaluations
+    assert pictures["histogram_images"] == built and tf_stats["evaluations"] == evaluations
     tree.nodes["Window"].hi = 30.0
     sidebar.draw_tf_panel(Recorder([]), bpy.context)
-    assert sidebar.stats["histogram_images"] == built + 1
+    assert pictures["histogram_images"] == built + 1
     log = []
     sidebar.draw_render_panel(Recorder(log), bpy.context)
     assert {e[1][1] for e in log if e[0] == "prop"} >= {"step_voxels", "early_termination", "max_steps", "mode"}

@@ -8,10 +8,10 @@ pixel: jitter is seeded by the frame, so the same scene gives the same image exa
 
 import json
 
+import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
 
-import bpy  # noqa: E402 (the tier conftest fails without it)
 from volray.addon.io import tf_json
 
 SIZE = 40
@@ -72,16 +72,17 @@ def setup_camera():
 
 def render_array():
     """The engine's colour pass of one render ([H, W, 4], row 0 at the bottom)."""
-    from volray.addon.blender import engine
+    from volray.addon.blender import session
 
-    engine.capture_passes = True
+    state = session.current()
+    state.capture_passes = True
     try:
         bpy.ops.render.render()
-        assert not engine.last_render_error, engine.last_render_error
-        return np.array(engine.last_render_passes["color"], copy=True)
+        assert not state.last_render.errors, state.last_render.errors
+        return np.array(state.last_render.passes["color"], copy=True)
     finally:
-        engine.capture_passes = False
-        engine.last_render_passes.clear()
+        state.capture_passes = False
+        state.last_render.passes.clear()
 
 
 def render_exr(path):
@@ -157,7 +158,8 @@ def test_undo_redo_tf_edits_restore_tf_and_image(volray, tmp_path):
 
 
 def test_undo_redo_a_tf_node_edit_restores_the_image(volray, tmp_path):
-    from volray.addon.blender import objects, tf_tree as tf_nodes
+    from volray.addon.blender import objects
+    from volray.addon.blender import tf_tree as tf_nodes
 
     setup_camera()
     obj = objects.create_volume_object(bpy.context.scene.collection, "Vol", str(write_volume(tmp_path)), {})

@@ -9,7 +9,6 @@ intersection near grazing rays); stated per test.
 
 import numpy as np
 import pytest
-
 from gpu_harness import run_on_gpu
 
 CHAT = np.array([0.8, 0.4, 0.2])
@@ -26,16 +25,16 @@ def closed_form_box(view, projection, width, height, texture_to_world, kappa):
 
 
 def gpu_box(view, projection, width, height, texture_to_world, kappa, step, shape=(6, 7, 5), **march):
-    from volray.addon.render import renderer
+    from volray.addon.render import draw_items, raycast, textures
     from volray.addon.render.params import MarchSettings
 
     def job():
-        volume = renderer.upload_volume(np.full(shape, 3.0, np.float32))
+        volume = textures.upload_volume(np.full(shape, 3.0, np.float32))
         table = np.tile([[*CHAT, kappa]], (8, 1)).astype(np.float32)
-        lut = renderer.upload_lut(table, (0.0, 10.0))
-        item = renderer.DrawItem(volume, lut, texture_to_world)
+        lut = textures.upload_lut(table, (0.0, 10.0))
+        item = draw_items.DrawItem(volume, lut, texture_to_world)
         settings = MarchSettings(step, early_termination=march.pop("early_termination", 1.0), **march)
-        return renderer.render_frame([item], view, projection, width, height, settings)
+        return raycast.render_frame([item], view, projection, width, height, settings)
 
     return run_on_gpu(job)
 
@@ -149,8 +148,8 @@ def test_samples_counted_per_pixel(cameras):
 
 def test_scene_depth_ends_rays_at_opaque_geometry(cameras):
     """A depth buffer of an opaque plane through the box: the closed form with the chord cut there."""
-    from volray.addon.render import renderer
     from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
+    from volray.addon.render import draw_items, raycast, textures
     from volray.addon.render.params import MarchSettings
 
     view, projection = cameras["outside"]
@@ -167,11 +166,11 @@ def test_scene_depth_ends_rays_at_opaque_geometry(cameras):
     expected = np.concatenate([alpha[..., None] * CHAT, alpha[..., None]], axis=-1)
 
     def job():
-        volume = renderer.upload_volume(np.full((6, 7, 5), 3.0, np.float32))
-        lut = renderer.upload_lut(np.tile([[*CHAT, kappa]], (8, 1)).astype(np.float32), (0.0, 10.0))
-        items = renderer.with_scene_depth([renderer.DrawItem(volume, lut, np.eye(4))],
-                                              renderer.upload_scene_depth(window_depth))
-        return renderer.render_frame(items, view, projection, width, height, MarchSettings(0.05, early_termination=1.0))
+        volume = textures.upload_volume(np.full((6, 7, 5), 3.0, np.float32))
+        lut = textures.upload_lut(np.tile([[*CHAT, kappa]], (8, 1)).astype(np.float32), (0.0, 10.0))
+        items = draw_items.with_scene_depth([draw_items.DrawItem(volume, lut, np.eye(4))],
+                                              textures.upload_scene_depth(window_depth))
+        return raycast.render_frame(items, view, projection, width, height, MarchSettings(0.05, early_termination=1.0))
 
     frame = run_on_gpu(job)
     unclipped = closed_form_box(view, projection, width, height, np.eye(4), kappa)
@@ -183,7 +182,7 @@ def test_scene_depth_ends_rays_at_opaque_geometry(cameras):
 
 def test_two_volumes_composite_front_to_back(cameras):
     """Two boxes, one partly behind the other on screen: exact 'over' of their closed forms."""
-    from volray.addon.render import renderer
+    from volray.addon.render import draw_items, raycast, textures
     from volray.addon.render.params import MarchSettings
 
     view, projection = cameras["outside"]
@@ -197,12 +196,12 @@ def test_two_volumes_composite_front_to_back(cameras):
     expected = a + (1.0 - a[..., 3:4]) * b
 
     def job():
-        volume = renderer.upload_volume(np.full((4, 4, 4), 1.0, np.float32))
+        volume = textures.upload_volume(np.full((4, 4, 4), 1.0, np.float32))
         items = []
         for t2w, kappa in ((far_box, k_far), (near_box, k_near)):  # given in the wrong order on purpose
-            lut = renderer.upload_lut(np.tile([[*CHAT, kappa]], (8, 1)).astype(np.float32), (0.0, 2.0))
-            items.append(renderer.DrawItem(volume, lut, t2w))
-        return renderer.render_frame(items, view, projection, 40, 32, MarchSettings(0.02, early_termination=1.0))
+            lut = textures.upload_lut(np.tile([[*CHAT, kappa]], (8, 1)).astype(np.float32), (0.0, 2.0))
+            items.append(draw_items.DrawItem(volume, lut, t2w))
+        return raycast.render_frame(items, view, projection, 40, 32, MarchSettings(0.02, early_termination=1.0))
 
     frame = run_on_gpu(job)
     both = (a[..., 3] > 0.05) & (b[..., 3] > 0.05)

@@ -1,4 +1,4 @@
-"""GPU images of every mode against the float64 renderers (addon/reference.py).
+"""GPU images of every mode against the float64 renderers (addon/core/reference.py).
 
 Two comparisons, kept apart on purpose:
 * against ``render_stepped`` (the GPU's own segments in float64): what is left is float32 and
@@ -9,7 +9,6 @@ Two comparisons, kept apart on purpose:
 
 import numpy as np
 import pytest
-
 from gpu_harness import run_on_gpu
 from scenes import box_transform, camera, sharp_tf, smooth_random_volume, smooth_tf, world_voxel
 
@@ -18,7 +17,7 @@ W, H = 40, 32
 
 def gpu_render(array, t2w, tf, view, proj, *, step_voxels=0.5, mode="composite", features=(), width=W, height=H,
                **march):
-    from volray.addon.render import renderer
+    from volray.addon.render import draw_items, raycast
     from volray.addon.render.params import MarchSettings
 
     voxel = world_voxel(t2w, array.shape)
@@ -26,10 +25,10 @@ def gpu_render(array, t2w, tf, view, proj, *, step_voxels=0.5, mode="composite",
     isovalue = march.pop("isovalue", 0.0)
 
     def job():
-        item = renderer.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel, mode=mode,
+        item = draw_items.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel, mode=mode,
                                            features=features, isovalue=isovalue)
         settings = MarchSettings(step, early_termination=march.pop("early_termination", 1.0), **march)
-        return renderer.render_frame([item], view, proj, width, height, settings)
+        return raycast.render_frame([item], view, proj, width, height, settings)
 
     return run_on_gpu(job), step
 
@@ -91,8 +90,8 @@ def test_rotated_scaled_object_matches_stepped(scene):
 
 
 def test_preintegrated_matches_stepped_table(scene):
-    from volray.addon.render.renderer import bake_tables
     from volray.addon.core.reference import render_stepped
+    from volray.addon.render.draw_items import bake_tables
 
     array, t2w, voxel = scene
     tf = sharp_tf()
@@ -258,16 +257,16 @@ def test_gradient_opacity_scales_extinction_by_gradient_magnitude(scene):
 
 
 def bricked_render(array, t2w, tf, view, proj, *, limit, step_voxels=0.5, features=(), lazy=False, **march):
-    from volray.addon.render import renderer
+    from volray.addon.render import draw_items, raycast
     from volray.addon.render.params import MarchSettings
 
     voxel = world_voxel(t2w, array.shape)
     step = step_voxels * voxel
 
     def job():
-        items = renderer.make_bricked_items(array, t2w, tf, view, proj, step_world=step, voxel_size=voxel,
+        items = draw_items.make_bricked_items(array, t2w, tf, view, proj, step_world=step, voxel_size=voxel,
                                                 features=features, max_texture_size=limit, lazy=lazy)
-        frame = renderer.render_frame(items, view, proj, W, H, MarchSettings(step, early_termination=1.0, **march))
+        frame = raycast.render_frame(items, view, proj, W, H, MarchSettings(step, early_termination=1.0, **march))
         return frame, len(items)
 
     return run_on_gpu(job)

@@ -4,16 +4,16 @@ What it does
 ------------
 1. Builds the scenes of ``scenes.py`` (uniform box, linear ramp, radial sphere, sparse smoke,
    int16 CT phantom, sharp TF peak), one perspective camera each.
-2. Computes the float64 reference of each scene (``addon.reference.render_reference``: same
+2. Computes the float64 reference of each scene (``addon.core.reference.render_reference``: same
    trilinear reconstruction and baked TF table as the GPU, converged Simpson integration) in
    worker processes, cached in ``out/bench/cache`` by a hash of volume, TF table, camera and size.
-3. Times VolRay on the GPU (``addon.gpu_renderer.render_frame`` in a render engine's GPU
+3. Times VolRay on the GPU (``addon.render.raycast.render_frame`` in a render engine's GPU
    context) for every method of ``methods.py`` (classical pow opacity correction as a
    benchmark-only shader, the guarded extinction form, pre-integration; skipping on/off; early
    termination; R8/R16/R32F storage) at steps 2, 1, 1/2, 1/4, 1/8 voxel: a warm-up frame, then the
    median of several timed frames; compile and setup (upload, table builds) timed apart; the
    samples taken (``FrameResult.samples``) counted; max abs error, RMSE, PSNR and share of pixels
-   over 0.5/255 (``addon.metrics.image_error``) against the reference.
+   over 0.5/255 (``addon.core.metrics.image_error``) against the reference.
 4. Runs the peers, each in its own process, on the same scene, camera and TF: Blender Cycles
    (``peers/cycles.py``), Blender EEVEE (``peers/eevee.py``) and VTK's GPU ray cast mapper
    (``peers/vtk_peer.py``), errors against the same reference.

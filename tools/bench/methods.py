@@ -62,9 +62,9 @@ def _lattice(image, stride):
 
 def run_scene(scene, reference, methods, width, height, runs, warmup, stride, log=print) -> list:
     """Time every method and step on the GPU and measure its error; returns result records."""
-    from volray.addon.render import renderer as gpu_renderer
-    from volray.addon.render.params import MarchSettings
     from volray.addon.core.metrics import image_error
+    from volray.addon.render import draw_items, raycast, textures
+    from volray.addon.render.params import MarchSettings
 
     from .pow_variant import pow_lut_table, render_pow_frame
 
@@ -77,19 +77,18 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
         for step_voxels in method.steps:
             step = step_voxels * scene.voxel_size
             setup_start = time.perf_counter()
-            item = gpu_renderer.make_draw_item(array, scene.texture_to_world, tf, step_world=step,
-                                               voxel_size=scene.voxel_size, mode=method.mode,
-                                               features=method.features)
+            item = draw_items.make_draw_item(array, scene.texture_to_world, tf, step_world=step,
+                                             voxel_size=scene.voxel_size, mode=method.mode, features=method.features)
             if method.family == "pow":
                 lut = tf.bake(voxel_size=scene.voxel_size)
-                item.lut = gpu_renderer.upload_lut(pow_lut_table(lut, scene.ref_length), lut.domain)
+                item.lut = textures.upload_lut(pow_lut_table(lut, scene.ref_length), lut.domain)
             setup_seconds = time.perf_counter() - setup_start
             settings = MarchSettings(step, early_termination=method.early_termination)
 
-            def frame():
+            def frame(method=method, item=item, settings=settings):  # called in this iteration only
                 if method.family == "pow":
                     return render_pow_frame(item, scene.ref_length, view, proj, width, height, settings)
-                return gpu_renderer.render_frame([item], view, proj, width, height, settings)
+                return raycast.render_frame([item], view, proj, width, height, settings)
 
             first = frame()
             compile_seconds = first.stats.get("compile_seconds", 0.0)

@@ -66,7 +66,7 @@ def make_plots(results: dict, out: Path) -> dict:
     rows = math.ceil(len(scenes) / cols) or 1
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
     slope_of = {(s["scene"], s["method"]): s["slope"] for s in results.get("slopes", [])}
-    for ax, scene in zip(axes.ravel(), scenes):
+    for ax, scene in zip(axes.ravel(), scenes, strict=False):  # the grid may have more axes than scenes
         for method in base:
             pts = sorted((r["step_voxels"], r["error"]["max_abs"]) for r in records
                          if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method)
@@ -93,7 +93,7 @@ def make_plots(results: dict, out: Path) -> dict:
           and r["settings"].get("early_termination") == results["config"]["default_early_termination"]
           and "/" not in r["method"]]
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
-    for ax, scene in zip(axes.ravel(), scenes):
+    for ax, scene in zip(axes.ravel(), scenes, strict=False):  # the grid may have more axes than scenes
         methods = sorted({r["method"] for r in vr if r["scene"] == scene}, key=lambda m: (m != "fetch_only", m))
         for method in methods:
             pts = sorted((r["step_voxels"], r["samples_per_second"] / 1e6) for r in vr

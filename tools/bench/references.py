@@ -1,6 +1,6 @@
 """Float64 reference images for the benchmark, computed in worker processes and cached on disk.
 
-``addon.reference.render_reference`` (converged composite integral, the same trilinear
+``addon.core.reference.render_reference`` (converged composite integral, the same trilinear
 reconstruction and the same baked TF table as the GPU) is slow at 512 x 512, so images are cached
 under ``out/bench/cache`` keyed by a hash of the volume bytes, placement, LUT, camera and size, and
 computed with one process per core (spawned, so no bpy and no GPU context is inherited). With
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-#: Per-scene reference settings: Simpson refinement tolerance and cap (see addon/reference.py).
+#: Per-scene reference settings: Simpson refinement tolerance and cap (see addon/core/reference.py).
 SETTINGS = {"default": {"tolerance": 1e-6, "max_substeps": 32, "chunk_rays": 128},
             "sharp": {"tolerance": 1e-6, "max_substeps": 64, "chunk_rays": 128}}
 

@@ -23,7 +23,8 @@ def parse_args(argv):
     p.add_argument("--out", default=str(ROOT / "out" / "bench"), help="output folder (default out/bench)")
     p.add_argument("--scenes", default="", help="comma-separated subset of scenes (default: all)")
     p.add_argument("--peers", default="cycles,eevee,vtk", help="comma-separated peers, or 'none'")
-    p.add_argument("--peer-scenes", default="", help="scenes the peers render (default: ct, plus smoke in the full run)")
+    p.add_argument("--peer-scenes", default="",
+                   help="scenes the peers render (default: ct, plus smoke in the full run)")
     p.add_argument("--size", type=int, default=0, help="image width and height (default 128 quick, 512 full)")
     p.add_argument("--runs", type=int, default=0, help="timed runs per setting (default 3 quick, 5 full)")
     p.add_argument("--update-readme", action="store_true",
@@ -128,8 +129,8 @@ def main(argv=None) -> int:
     for n, scene in scenes.items():
         ref, ref_info = refs[n]
         log(f"VolRay: scene {n} ({scene.title})")
-        records += run_on_gpu(lambda: methods.run_scene(scene, ref, methods.methods_for(scene, quick), width, height,
-                                                        runs, warmup, stride, log))
+        records += run_on_gpu(lambda scene=scene, ref=ref: methods.run_scene(
+            scene, ref, methods.methods_for(scene, quick), width, height, runs, warmup, stride, log))
         closed = None
         if scene.exact is not None:
             from volray.addon.core.camera import pixel_rays

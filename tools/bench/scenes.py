@@ -7,7 +7,7 @@ the reference and the peers all sample the same table.
 
 Scenes (``SCENES``):
 
-* ``box``: uniform box (``addon.analytic.uniform_box_scene``), closed form ``Chat (1 - exp(-kappa L))``;
+* ``box``: uniform box (``addon.core.analytic.uniform_box_scene``), closed form ``Chat (1 - exp(-kappa L))``;
 * ``ramp``: linear ramp along x with a TF linear in the value (exact under trilinear reconstruction);
 * ``sphere``: radial extinction profile ``k0 (1 - r^2 / R^2)``, stored as ``r^2`` (grid error O(h^2));
 * ``smoke``: sparse smoke-like float32 volume (thresholded band-limited noise in a plume envelope,
@@ -189,7 +189,8 @@ def _smoke(quick):
     spacing = (1 / 64,) * 3
     return BenchScene("smoke", "sparse smoke (float32)", array, _texture_to_world(shape, spacing), tf, 1 / 64, 1 / 64,
                       tags=("sparse",),
-                      notes=f"{np.mean(array == 0) * 100:.0f} % of voxels are 0; faint TF (alpha_ref <= 0.35 per voxel)")
+                      notes=f"{np.mean(array == 0) * 100:.0f} % of voxels are 0; "
+                            "faint TF (alpha_ref <= 0.35 per voxel)")
 
 
 def _ct(quick):
@@ -234,7 +235,7 @@ def make_scene(name: str, quick: bool = False) -> BenchScene:
 def cast_storage(scene: BenchScene, fmt: str):
     """The scene's volume cast so that VolRay stores it as ``fmt`` (R8, R16, R32F), and the TF for it.
 
-    Storage follows the dtype (``addon.storage.plan_storage``): uint8 -> R8, uint16/int16 -> R16,
+    Storage follows the dtype (``addon.core.texture_formats.plan_storage``): uint8 -> R8, uint16/int16 -> R16,
     float32 -> R32F. Integer casts quantise the value range ``[lo, hi]`` of the data onto the
     integers and use a TF whose window is mapped the same way, so only quantisation changes.
     Returns ``(array, tf, info)``.

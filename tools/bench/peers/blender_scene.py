@@ -40,8 +40,8 @@ def build(scene, width, height, folder: Path, lut_interpolation="Linear"):
     import bpy
     from mathutils import Matrix
 
-    from volray.addon.core.volume import texture_to_index_matrix
     from tools.bench.scenes import camera_parameters
+    from volray.addon.core.volume import texture_to_index_matrix
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.utils.expose_bundled_modules()

@@ -17,7 +17,6 @@ import numpy as np
 
 from .common import parse, record, write
 
-
 #: EEVEE samples image textures with mipmaps; inside volumes (no screen derivatives) 'Linear' picked
 #: random mip levels in this setup (striped images), so the LUT is read with nearest lookup.
 LUT_INTERPOLATION = "Closest"

@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     color = vtk.vtkColorTransferFunction()
     opacity = vtk.vtkPiecewiseFunction()
     alpha = -np.expm1(-lut.table[:, 3].astype(np.float64) * scene.ref_length)
-    for v, (r, g, b, _k), a in zip(values, lut.table, alpha):
+    for v, (r, g, b, _k), a in zip(values, lut.table, alpha, strict=True):
         color.AddRGBPoint(float(v), float(r), float(g), float(b))
         opacity.AddPoint(float(v), float(a))
     prop = vtk.vtkVolumeProperty()

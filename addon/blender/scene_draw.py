@@ -1,0 +1,44 @@
+"""The one scene drawing function, for F12 (``render()``), Rendered viewports (``view_draw()``) and the overlay.
+
+The engine and the viewport both import this module (and not each other), so every way a scene is
+drawn ray-casts the same draw items with the same march settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from ..render import draw_items, raycast
+from . import scene_volumes, session
+
+#: Scene ID property added to the frame number to seed the jitter (``volray render --seed``; 0 when absent).
+SEED_PROPERTY = "volray_jitter_seed_offset"
+
+
+def draw_scene(depsgraph, view, projection, width, height, viewport: bool) -> raycast.FrameResult:
+    """Ray-cast every visible VolRay object of an evaluated scene for one camera."""
+    return draw_scene_items(depsgraph, view, projection, width, height, viewport)
+
+
+def draw_scene_items(depsgraph, view, projection, width, height, viewport: bool, scene_depth=None):
+    """``draw_scene`` with an optional depth texture of opaque geometry that ends the rays (the overlay)."""
+    scene = depsgraph.scene
+    items, step_world = scene_volumes.collect_draw_items(depsgraph, scene.volray.step_voxels, view, projection)
+    if scene_depth is not None:
+        items = draw_items.with_scene_depth(items, scene_depth)
+    march = scene_volumes.march_settings(scene, step_world, viewport)
+    march = with_seed_offset(march, scene)
+    frame = raycast.render_frame(items, view, projection, width, height, march)
+    frame.stats.update(step_world=step_world, volumes=len(items), warnings=list(session.current().scene_warnings))
+    return frame
+
+
+def jitter_seed(scene) -> int:
+    """The frame's jitter seed: its number plus the scene's ``SEED_PROPERTY``."""
+    return scene.frame_current + int(scene.get(SEED_PROPERTY, 0))
+
+
+def with_seed_offset(march, scene):
+    """Jitter seed = frame + the scene's ``SEED_PROPERTY`` (``volray render --seed``)."""
+    offset = int(scene.get(SEED_PROPERTY, 0))
+    return replace(march, jitter_seed=march.jitter_seed + offset) if offset else march

@@ -1,0 +1,119 @@
+"""GPU uploads: the volume as a 3D texture, the LUT and the derived tables as 1D/2D/3D textures, and reading
+a ``gpu.types.Buffer`` back into numpy. Needs a GPU context (``gpu`` is imported where a texture is made); no bpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.texture_formats import plan_storage, staging_float32
+
+__all__ = ["GpuVolume", "GpuLut", "upload_volume", "upload_lut", "upload_preintegration", "upload_gradient_table",
+           "upload_scene_depth", "upload_occupancy", "buffer_to_array"]
+
+
+def _linear_clamped(texture) -> None:
+    """Linear filtering, clamp to edge, where the API allows it (5.3); on 5.0 the shaders filter
+    by hand (``VOLRAY_MANUAL_FILTER``) and the default sampler already clamps to edge."""
+    if hasattr(texture, "filter_mode"):
+        texture.filter_mode(True)
+        texture.extend_mode("EXTEND")
+
+
+def buffer_to_array(buffer, shape) -> np.ndarray:
+    """numpy copy of a ``gpu.types.Buffer`` in its memory order.
+
+    ``np.asarray`` of a multi-dimensional Buffer permutes values on bpy 5.0 (right on 5.3), so
+    the buffer is flattened first, which is right on both.
+    """
+    buffer.dimensions = int(np.prod(shape))
+    return np.asarray(buffer, dtype=np.float32).reshape(shape).copy()
+
+
+@dataclass
+class GpuVolume:
+    """A volume uploaded as a 3D texture, with the map from stored texels to data units."""
+
+    texture: object
+    scale: float
+    offset: float
+    texture_format: str
+    shape_zyx: tuple
+    gpu_bytes: int
+
+
+@dataclass
+class GpuLut:
+    texture: object
+    domain: tuple
+    size: int
+
+
+def upload_volume(array: np.ndarray) -> GpuVolume:
+    """Upload at the data's precision (R8 / R16 / R32F); the float32 staging copy dies here."""
+    import gpu
+
+    plan = plan_storage(array.dtype)
+    nz, ny, nx = array.shape
+    staging = staging_float32(array, plan)
+    buffer = gpu.types.Buffer("FLOAT", staging.size, staging)
+    del staging
+    texture = gpu.types.GPUTexture((nx, ny, nz), format=plan.texture_format, data=buffer)
+    del buffer
+    _linear_clamped(texture)
+    return GpuVolume(texture, plan.scale, plan.offset, plan.texture_format, array.shape,
+                     array.size * plan.bytes_per_voxel)
+
+
+def upload_lut(table: np.ndarray, domain) -> GpuLut:
+    """1D RGBA32F table: rgb = colour, a = extinction per world unit (docs/CONVENTIONS.md)."""
+    import gpu
+
+    table = np.ascontiguousarray(table, dtype=np.float32)
+    if table.ndim != 2 or table.shape[1] != 4 or table.shape[0] < 2:
+        raise ValueError(f"LUT must have shape (N >= 2, 4), got {table.shape}")
+    buffer = gpu.types.Buffer("FLOAT", table.size, table.ravel())
+    texture = gpu.types.GPUTexture(table.shape[0], format="RGBA32F", data=buffer)
+    _linear_clamped(texture)
+    return GpuLut(texture, (float(domain[0]), float(domain[1])), table.shape[0])
+
+
+def upload_preintegration(table) -> GpuLut:
+    """2D RGBA32F texture of a ``PreintegrationTable``: x = front value, y = back value."""
+    import gpu
+
+    rgba = np.ascontiguousarray(table.as_rgba32())
+    n = rgba.shape[0]
+    texture = gpu.types.GPUTexture((n, n), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba.ravel()))
+    _linear_clamped(texture)
+    return GpuLut(texture, (table.lo, table.hi), n)
+
+
+def upload_gradient_table(factors: np.ndarray):
+    """R32F 1D texture of gradient-opacity factors (``draw_items.bake_gradient_table``)."""
+    import gpu
+
+    data = np.ascontiguousarray(factors, dtype=np.float32)
+    return gpu.types.GPUTexture(data.size, format="R32F", data=gpu.types.Buffer("FLOAT", data.size, data))
+
+
+def upload_scene_depth(depth: np.ndarray):
+    """R32F texture of a window-space depth buffer ``[H, W]`` in [0, 1] (1 = nothing drawn)."""
+    import gpu
+
+    height, width = depth.shape
+    data = np.ascontiguousarray(depth, dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((width, height), format="R32F", data=gpu.types.Buffer("FLOAT", data.size, data))
+    return texture
+
+
+def upload_occupancy(occupancy: np.ndarray):
+    """3D R8 texture of macro-cell occupancy (0/1), read with texelFetch (no filtering)."""
+    import gpu
+
+    cz, cy, cx = occupancy.shape
+    data = np.ascontiguousarray(occupancy, dtype=np.float32).ravel()
+    texture = gpu.types.GPUTexture((cx, cy, cz), format="R8", data=gpu.types.Buffer("FLOAT", data.size, data))
+    return texture
