@@ -9,15 +9,17 @@ used from plain Python under the same package name as inside Blender.
 def _modules():
     """The modules with a register()/unregister() pair, in registration order.
 
-    Properties come before anything that reads them, the TF tree type before the operators and
-    panels that use it; unregister runs in reverse.
+    The session first (every handler is added through it) and last out; properties before anything
+    that reads them, the TF tree type before the operators and panels that use it; unregister runs
+    in reverse.
     """
-    from .addon.blender import engine, panels, properties, sidebar, tf_tree, viewport
-    from .addon.render import resource_cache
-    from .operators import import_volume
+    from .addon.batch import command
+    from .addon.blender import engine, panels, properties, session, sidebar, tf_tree, viewport
+    from .operators import import_volume, render_helpers, tf_files
     from .operators import tf_tree as tf_tree_ops
 
-    return (properties, resource_cache, tf_tree, engine, viewport, import_volume, tf_tree_ops, panels, sidebar)
+    return (session, properties, tf_tree, engine, viewport, import_volume, render_helpers, tf_tree_ops, tf_files,
+            panels, sidebar, command)
 
 
 def register():

@@ -110,7 +110,8 @@ def main(argv=None) -> int:
     print(f"  Dask x{dk['workers']}     : {dk['process_wall_seconds']:.1f} s total (cluster start "
           f"{dk['cluster_start_seconds']:.1f} s not included), {dk['frames_per_second']:.2f} frames/s; worker "
           f"start-up {', '.join(f'{x:.2f}' for x in dk['worker_startup_seconds'])} s; per frame "
-          f"{dk['median_frame_seconds']:.3f} s on each worker; frames per worker {list(dk['frames_per_worker'].values())}")
+          f"{dk['median_frame_seconds']:.3f} s on each worker; frames per worker "
+          f"{list(dk['frames_per_worker'].values())}")
     print(f"  speed-up    : {dk['speedup_wall']:.2f}x wall; per-frame throughput {dk['speedup_per_frame']:.2f}x; "
           f"files identical: {dk['files_identical_to_single_process']}")
     return 0

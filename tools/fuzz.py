@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from volray.addon import batch
+from volray.addon.batch import args as batch
 from volray.addon.io import paraview_slicer
 from volray.addon.core import transfer_function as tfm
 from volray.addon.io import metaimage, nrrd, raw

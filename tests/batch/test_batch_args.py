@@ -1,4 +1,4 @@
-"""Pure parts of batch rendering (addon/batch.py): arguments, frames, shards, names, cameras, EXR files, progress."""
+"""Pure parts of batch rendering (addon/batch/): arguments, frames, shards, names, cameras, EXR files, progress."""
 
 import doctest
 import io
@@ -6,13 +6,20 @@ import os
 
 import numpy as np
 import pytest
+from exr_files import read_exr
 
-from volray.addon import batch
+from volray.addon.batch import args as batch_args
+from volray.addon.batch import cameras, frame_exr, job
+from volray.addon.batch import frames as batch_frames
+from volray.addon.batch import progress as batch_progress
 from volray.addon.core.camera import pixel_rays
+
+PURE_MODULES = (batch_args, cameras, frame_exr, batch_frames, job, batch_progress)
 
 
 def test_doctests():
-    result = doctest.testmod(batch, optionflags=doctest.ELLIPSIS)
+    results = [doctest.testmod(module, optionflags=doctest.ELLIPSIS) for module in PURE_MODULES]
+    result = doctest.TestResults(sum(r.failed for r in results), sum(r.attempted for r in results))
     assert result.failed == 0 and result.attempted > 20
 
 
@@ -21,39 +28,39 @@ def test_doctests():
 
 @pytest.mark.parametrize("text", ["48", "0x10", "10x0", "axb", "-4x4", "20000x10"])
 def test_size_rejects(text):
-    with pytest.raises(batch.BatchUsageError, match="--size"):
-        batch.parse_size(text)
+    with pytest.raises(batch_args.BatchUsageError, match="--size"):
+        batch_args.parse_size(text)
 
 
 @pytest.mark.parametrize("text", ["", "a-b", "3-1", "1-2-3", "1:4"])
 def test_frames_reject(text):
-    with pytest.raises(batch.BatchUsageError, match="--frames"):
-        batch.parse_frames(text)
+    with pytest.raises(batch_args.BatchUsageError, match="--frames"):
+        batch_args.parse_frames(text)
 
 
 @pytest.mark.parametrize("text", ["1", "2/2", "1/0", "-1/3", "a/b"])
 def test_shard_rejects(text):
-    with pytest.raises(batch.BatchUsageError, match="--shard"):
-        batch.parse_shard(text)
+    with pytest.raises(batch_args.BatchUsageError, match="--shard"):
+        batch_args.parse_shard(text)
 
 
 @pytest.mark.parametrize("text", ["1", "2:1", "a:b", "nan:1", "0:inf"])
 def test_window_rejects(text):
-    with pytest.raises(batch.BatchUsageError, match="--window"):
-        batch.parse_window(text)
+    with pytest.raises(batch_args.BatchUsageError, match="--window"):
+        batch_args.parse_window(text)
 
 
 @pytest.mark.parametrize("text", ["orbit:0", "orbit", "orbit:x", "diagonal"])
 def test_camera_rejects(text):
-    with pytest.raises(batch.BatchUsageError, match="--camera"):
-        batch.parse_camera(text)
+    with pytest.raises(batch_args.BatchUsageError, match="--camera"):
+        batch_args.parse_camera(text)
 
 
 def test_triple_rejects_two_numbers_and_zero():
-    with pytest.raises(batch.BatchUsageError, match="--shape"):
-        batch.parse_triple("4,4", "--shape", int)
-    with pytest.raises(batch.BatchUsageError, match="--spacing"):
-        batch.parse_triple("1,0,1", "--spacing")
+    with pytest.raises(batch_args.BatchUsageError, match="--shape"):
+        batch_args.parse_triple("4,4", "--shape", int)
+    with pytest.raises(batch_args.BatchUsageError, match="--spacing"):
+        batch_args.parse_triple("1,0,1", "--spacing")
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -70,20 +77,20 @@ def test_triple_rejects_two_numbers_and_zero():
 ])
 def test_parse_args_usage_errors_exit_2(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:
-        batch.parse_args(argv)
+        batch_args.parse_args(argv)
     assert exc.value.code == 2
     assert message in capsys.readouterr().err
 
 
 def test_parse_args_defaults():
-    args = batch.parse_args(["head_16x16x16_u8.raw"])
+    args = batch_args.parse_args(["head_16x16x16_u8.raw"])
     assert (args.mode, args.step, args.engine, args.jitter, args.seed, str(args.camera)) == \
            ("composite", 0.5, "gpu", True, 0, "iso")
     assert args.size is None and args.frames is None and args.out == "out/frame_####.exr"
 
 
 def test_help_documents_every_option():
-    text = batch.build_parser().format_help()
+    text = batch_args.build_parser().format_help()
     for option in ("--grid", "--shape", "--dtype", "--spacing", "--header-bytes", "--byte-order", "--tf", "--window",
                    "--mode", "--isovalue", "--step", "--size", "--camera", "--camera-from", "--frames", "--out",
                    "--png", "--engine", "--half", "--resume", "--shard", "--keep-going", "--scheduler", "--seed",
@@ -97,21 +104,21 @@ def test_help_documents_every_option():
 @pytest.mark.parametrize("count", [1, 2, 3, 7, 40])
 def test_shards_cover_every_frame_exactly_once(count):
     frames = list(range(-3, 30))
-    shards = [batch.shard_frames(frames, i, count) for i in range(count)]
+    shards = [batch_frames.shard_frames(frames, i, count) for i in range(count)]
     merged = sorted(f for shard in shards for f in shard)
     assert merged == frames
     assert max(map(len, shards)) - min(map(len, shards)) <= 1
 
 
 def test_output_path_padding_and_negative_frames():
-    assert str(batch.output_path("o/f_####.exr", 12345)) == "o/f_12345.exr"
-    assert str(batch.output_path("o/f_####.exr", -3)) == "o/f_-003.exr"
-    assert str(batch.output_path("o/run#2/f_##.exr", 5)) == "o/run#2/f_05.exr"  # only the file name is numbered
-    assert batch.has_frame_number("o/f_#.exr") and not batch.has_frame_number("o#/f.exr")
+    assert str(batch_frames.output_path("o/f_####.exr", 12345)) == "o/f_12345.exr"
+    assert str(batch_frames.output_path("o/f_####.exr", -3)) == "o/f_-003.exr"
+    assert str(batch_frames.output_path("o/run#2/f_##.exr", 5)) == "o/run#2/f_05.exr"  # only the file name is numbered
+    assert batch_frames.has_frame_number("o/f_#.exr") and not batch_frames.has_frame_number("o#/f.exr")
 
 
 def test_temporary_path_is_hidden_in_the_same_folder(tmp_path):
-    tmp = batch.temporary_path(tmp_path / "f_0001.exr")
+    tmp = batch_frames.temporary_path(tmp_path / "f_0001.exr")
     assert tmp.parent == tmp_path and tmp.name.startswith(".") and tmp.suffix == ".exr"
     assert str(os.getpid()) in tmp.name
 
@@ -121,12 +128,12 @@ def test_atomic_write_exception_mid_write_leaves_nothing(tmp_path):
     color = np.ones((4, 5, 4), np.float32)
 
     def crashing_writer(tmp):
-        batch.write_exr(tmp, color, np.zeros((4, 5)), np.zeros((4, 5)))
+        frame_exr.write_frame_exr(tmp, color, np.zeros((4, 5)), np.zeros((4, 5)))
         assert tmp.stat().st_size > 0  # a complete file existed under the temporary name
         raise KeyboardInterrupt  # interrupted between writing and renaming
 
     with pytest.raises(KeyboardInterrupt):
-        batch.atomic_write(target, crashing_writer)
+        batch_frames.atomic_write(target, crashing_writer)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -136,18 +143,19 @@ def test_atomic_write_keeps_the_old_file_on_failure_and_cleans_stale_temporaries
     stale = tmp_path / ".f.99999.tmp.txt"  # left by a killed run
     stale.write_text("partial")
     with pytest.raises(OSError):
-        batch.atomic_write(target, lambda tmp: (tmp.write_text("new, half"), (_ for _ in ()).throw(OSError("full"))))
+        batch_frames.atomic_write(target, lambda tmp: (tmp.write_text("new, half"),
+                                                       (_ for _ in ()).throw(OSError("full"))))
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt"]
 
 
-# -- cameras --------------------------------------------------------------------------------------------------------------
+# -- cameras ---------------------------------------------------------------------------------------------------------
 
 
 def _corners():
     t2w = np.diag([96.0, 80.0, 80.0, 1.0])
     t2w[:3, 3] = (-0.5, -0.5, -0.625)
-    return batch.box_corners(t2w)
+    return cameras.box_corners(t2w)
 
 
 def _ndc(pose, points):
@@ -160,7 +168,7 @@ def _ndc(pose, points):
 def test_every_view_frames_the_whole_box(spec, size):
     corners = _corners()
     for frame in (1, 3, 6):
-        pose = batch.camera_for_frame(batch.parse_camera(spec), frame, 1, corners, *size)
+        pose = cameras.camera_for_frame(batch_args.parse_camera(spec), frame, 1, corners, *size)
         ndc = _ndc(pose, corners)
         assert np.all(np.abs(ndc[:, :2]) < 1.0), (spec, frame)
         assert np.all(np.abs(ndc[:, 2]) < 1.0)  # inside the near and far planes
@@ -171,8 +179,8 @@ def test_every_view_frames_the_whole_box(spec, size):
 def test_named_views_look_along_their_axes():
     corners = _corners()
     centre = corners.mean(axis=0)
-    for name, (direction, up) in batch.CAMERA_VIEWS.items():
-        pose = batch.camera_for_frame(batch.CameraSpec(name), 1, 1, corners, 32, 32)
+    for name, (direction, up) in cameras.CAMERA_VIEWS.items():
+        pose = cameras.camera_for_frame(cameras.CameraSpec(name), 1, 1, corners, 32, 32)
         seen_from = (pose.eye - centre) / np.linalg.norm(pose.eye - centre)
         assert np.allclose(seen_from, np.asarray(direction) / np.linalg.norm(direction))
         camera_up = pose.camera_to_world[:3, 1]
@@ -181,11 +189,11 @@ def test_named_views_look_along_their_axes():
 
 def test_orbit_depends_on_the_frame_only_and_closes_after_n_frames():
     corners = _corners()
-    spec = batch.CameraSpec("orbit", 36)
-    a = batch.camera_for_frame(spec, 5, 1, corners, 48, 40)
-    b = batch.camera_for_frame(spec, 5 + 36, 1, corners, 48, 40)
+    spec = cameras.CameraSpec("orbit", 36)
+    a = cameras.camera_for_frame(spec, 5, 1, corners, 48, 40)
+    b = cameras.camera_for_frame(spec, 5 + 36, 1, corners, 48, 40)
     assert np.allclose(a.view, b.view, atol=1e-9)
-    eyes = np.array([batch.camera_for_frame(spec, f, 1, corners, 48, 40).eye for f in range(1, 37)])
+    eyes = np.array([cameras.camera_for_frame(spec, f, 1, corners, 48, 40).eye for f in range(1, 37)])
     radius = np.linalg.norm(eyes[:, :2] - corners.mean(axis=0)[:2], axis=1)
     assert np.ptp(radius) < 1e-9 and np.ptp(eyes[:, 2]) < 1e-9  # a circle at one height
     angles = np.unwrap(np.arctan2(eyes[:, 1] - corners.mean(axis=0)[1], eyes[:, 0] - corners.mean(axis=0)[0]))
@@ -193,7 +201,7 @@ def test_orbit_depends_on_the_frame_only_and_closes_after_n_frames():
 
 
 def test_camera_rays_hit_the_volume_centre():
-    pose = batch.camera_for_frame(batch.CameraSpec("iso"), 1, 1, _corners(), 33, 31)
+    pose = cameras.camera_for_frame(cameras.CameraSpec("iso"), 1, 1, _corners(), 33, 31)
     origins, dirs = pixel_rays(pose.view, pose.projection, 33, 31)
     centre_ray = dirs[15, 16]
     to_centre = _corners().mean(axis=0) - origins[15, 16]
@@ -216,9 +224,10 @@ def _image(h=6, w=7):
 def test_exr_round_trip_types_orientation_and_metadata(tmp_path, half):
     color, depth, samples = _image()
     path = tmp_path / "f.exr"
-    batch.write_exr(path, color, depth, samples, half=half, metadata=batch.exr_metadata({"mode": "mip", "frame": 3}))
-    channels, header = batch.read_exr(path)
-    assert set(channels) == set(batch.EXR_CHANNELS)
+    frame_exr.write_frame_exr(path, color, depth, samples, half=half,
+                              metadata=frame_exr.exr_metadata({"mode": "mip", "frame": 3}))
+    channels, header = read_exr(path)
+    assert set(channels) == set(frame_exr.EXR_CHANNELS)
     rgba_type = np.float16 if half else np.float32
     for i, name in enumerate("RGBA"):
         assert channels[name].dtype == rgba_type
@@ -232,11 +241,11 @@ def test_exr_round_trip_types_orientation_and_metadata(tmp_path, half):
 
 def test_exr_bytes_are_deterministic_and_carry_no_time(tmp_path):
     color, depth, samples = _image(40, 48)
-    meta = batch.exr_metadata({"version": "0.1.0", "tf_hash": "ab" * 32})
+    meta = frame_exr.exr_metadata({"version": "0.1.0", "tf_hash": "ab" * 32})
     for name in ("a.exr", "b.exr"):
-        batch.write_exr(tmp_path / name, color, depth, samples, metadata=meta)
+        frame_exr.write_frame_exr(tmp_path / name, color, depth, samples, metadata=meta)
     assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
-    _channels, header = batch.read_exr(tmp_path / "a.exr")
+    _channels, header = read_exr(tmp_path / "a.exr")
     assert not {k for k in header if k.lower() in ("capdate", "utcoffset", "date", "time", "rendertime")}
 
 
@@ -246,32 +255,60 @@ def test_exr_bytes_are_deterministic_and_carry_no_time(tmp_path):
 def test_progress_lines_for_pipes_and_bar_for_terminals():
     out = io.StringIO()
     clock = iter([0.0, 1.0, 2.0, 3.0, 4.0]).__next__
-    progress = batch.Progress(3, out, is_tty=False, clock=clock)
-    progress.frame_done(batch.FrameRecord(1, "f1.exr", wall_seconds=1.0, raycast_seconds=0.5, samples=10**6))
+    progress = batch_progress.Progress(3, out, is_tty=False, clock=clock)
+    progress.frame_done(batch_progress.FrameRecord(1, "f1.exr", wall_seconds=1.0, raycast_seconds=0.5, samples=10**6))
     progress.frame_failed(2, "cannot read f2.raw")
-    progress.frame_done(batch.FrameRecord(3, "f3.exr", wall_seconds=1.0, raycast_seconds=0.5, samples=10**6))
+    progress.frame_done(batch_progress.FrameRecord(3, "f3.exr", wall_seconds=1.0, raycast_seconds=0.5, samples=10**6))
     lines = out.getvalue().splitlines()
     assert lines[0] == "frame 1 (1/3) 1.00 s, 2.0 M samples/s ray casting -> f1.exr; ETA 2.00 s"
     assert lines[1] == "frame 2 FAILED (2/3): cannot read f2.raw"
     assert lines[2].startswith("frame 3 (3/3)") and lines[2].endswith("ETA 0.00 s")
 
     tty = io.StringIO()
-    bar = batch.Progress(2, tty, is_tty=True, clock=iter([0.0, 5.0, 10.0]).__next__)
-    bar.frame_done(batch.FrameRecord(1, wall_seconds=5.0))
+    bar = batch_progress.Progress(2, tty, is_tty=True, clock=iter([0.0, 5.0, 10.0]).__next__)
+    bar.frame_done(batch_progress.FrameRecord(1, wall_seconds=5.0))
     assert tty.getvalue().startswith("\r[###############...............] 1/2") and "ETA 5.00 s" in tty.getvalue()
-    bar.frame_done(batch.FrameRecord(2, wall_seconds=5.0))
+    bar.frame_done(batch_progress.FrameRecord(2, wall_seconds=5.0))
     assert tty.getvalue().endswith("\n")
 
 
 def test_cost_summary_separates_startup_and_first_frame_from_per_frame_cost():
-    summary = batch.CostSummary(startup_seconds=2.0, wall_seconds=8.0)
+    summary = batch_progress.CostSummary(startup_seconds=2.0, wall_seconds=8.0)
     for frame, seconds in enumerate([2.5, 1.0, 1.0, 1.5], start=1):
-        summary.add(batch.FrameRecord(frame, wall_seconds=seconds, render_seconds=seconds, raycast_seconds=0.5,
+        summary.add(batch_progress.FrameRecord(frame, wall_seconds=seconds, render_seconds=seconds, raycast_seconds=0.5,
                                       samples=2_000_000))
-    summary.add(batch.FrameRecord(5, error="boom"))
+    summary.add(batch_progress.FrameRecord(5, error="boom"))
     d = summary.as_dict()
     assert d["frames"] == 4 and d["failed"] == 1
     assert d["median_render_seconds"] == 1.0 and d["first_frame_extra_seconds"] == 1.5
     assert d["samples_per_second_raycast"] == 4e6 and d["frames_per_second"] == 0.5
     text = "\n".join(summary.lines())
     assert "start-up" in text and "0.50 frames/s" in text and "one-time upload/compile" in text
+
+
+# -- Dask: the task reaches a worker by path ---------------------------------------------------------------------
+
+
+def test_dask_task_unpickles_without_the_package_on_the_path():
+    """A worker cannot import ``volray`` by name: the submitted task must unpickle from the entry file's path."""
+    import pickle
+    import subprocess
+    import sys
+
+    from volray.addon.batch import dask_worker
+
+    data = pickle.dumps(dask_worker.submittable_task())
+    code = ("import pickle, sys\n"
+            "task = pickle.loads(sys.stdin.buffer.read())\n"
+            "print(task.__name__, sorted(n for n in sys.modules if n.startswith(('volray', 'tools'))))\n")
+    result = subprocess.run([sys.executable, "-P", "-c", code], input=data, capture_output=True, cwd="/",
+                            timeout=60, check=False)
+    assert result.returncode == 0, result.stderr.decode()[-2000:]
+    assert result.stdout.decode().split() == ["task_entry", "[]"]  # nothing of the package imported yet
+
+
+def test_dask_worker_without_the_files_says_where_they_must_be(tmp_path):
+    from volray.addon.batch import dask_entry
+
+    with pytest.raises(FileNotFoundError, match="at the same path as the client"):
+        dask_entry.load_package(str(tmp_path))

@@ -1,7 +1,9 @@
-"""Batch rendering end to end: ``python -m tools.render_cli`` (``./volray render``) in subprocesses, the
-``blender -b scene.blend -a`` equivalent, Dask on a loopback cluster. Small images (48x40), few frames.
+"""Batch rendering end to end: ``python -m tools.render_cli`` (``./volray render``) in subprocesses, the registered
+``blender -c volray`` command in this process, the ``blender -b scene.blend -a`` equivalent, Dask on a loopback
+cluster. Small images (48x40), few frames.
 
-EXR files are read back with the OpenEXR package (``addon.batch.read_exr``; Blender's multilayer files directly).
+EXR files are read back with the OpenEXR package (``exr_files.read_exr``; Blender's multilayer files directly),
+and loaded by Blender itself.
 """
 
 import json
@@ -13,18 +15,21 @@ import sys
 import time
 from pathlib import Path
 
+import bpy  # the tier conftest fails without it
 import numpy as np
 import OpenEXR
 import pytest
+from exr_files import read_exr
 from scenes import smooth_random_volume
 
-import bpy  # noqa: E402 (the tier conftest fails without it)
-
-ROOT = Path(__file__).resolve().parents[2]
-from volray.addon import batch
+from volray.addon.batch import args as batch_args
+from volray.addon.batch import cameras
+from volray.addon.batch.frame_exr import EXR_CHANNELS
 from volray.addon.core import transfer_function as tfm
+from volray.addon.core.version import volray_version
 from volray.addon.io import tf_json
 
+ROOT = Path(__file__).resolve().parents[2]
 SHAPE = (24, 20, 16)  # x, y, z
 RAW = ["--shape", "24,20,16", "--dtype", "f32", "--spacing", "1,1,1.5"]
 SMALL = ["--size", "48x40"]
@@ -81,7 +86,7 @@ def baseline(data, tmp_path_factory):
 def test_exr_channels_types_and_metadata(data, baseline):
     assert exr_files(baseline["out"]) == [f"f_{i:04d}.exr" for i in range(1, 5)]
     assert hidden_files(baseline["out"]) == []
-    channels, header = batch.read_exr(baseline["out"] / "f_0002.exr")
+    channels, header = read_exr(baseline["out"] / "f_0002.exr")
     assert set(channels) == {"R", "G", "B", "A", "Z", "samples"}
     assert all(c.dtype == np.float32 and c.shape == (40, 48) for c in channels.values())
     a = channels["A"]
@@ -92,7 +97,7 @@ def test_exr_channels_types_and_metadata(data, baseline):
     assert np.all(channels["samples"][hit] > 0) and np.all(channels["samples"][~(channels["Z"] < 1e9) & ~hit] >= 0)
     assert np.all(channels["Z"][channels["A"] == 0] == 1e10)
     assert np.all(channels["Z"][channels["Z"] < 1e9] > 0)
-    assert header["volray.version"] == batch.volray_version()
+    assert header["volray.version"] == volray_version()
     assert header["volray.tf_hash"] == data["tf_obj"].content_hash()
     assert tf_json.from_json(header["volray.tf"]) == data["tf_obj"]
     assert header["volray.blender"] == bpy.app.version_string
@@ -108,10 +113,10 @@ def test_exr_channels_types_and_metadata(data, baseline):
 def test_half_exr_and_png_preview(data, baseline, tmp_path):
     cli(data["volume"], *RAW, *SMALL, "--tf", data["tf"], "--camera", "orbit:4", "--frames", "2",
         "--half", "--png", "--out", tmp_path / "f_####.exr", check=0)
-    channels, _ = batch.read_exr(tmp_path / "f_0002.exr")
+    channels, _ = read_exr(tmp_path / "f_0002.exr")
     assert all(channels[c].dtype == np.float16 for c in "RGBA")
     assert channels["Z"].dtype == np.float32 and channels["samples"].dtype == np.float32
-    full, _ = batch.read_exr(baseline["out"] / "f_0002.exr")
+    full, _ = read_exr(baseline["out"] / "f_0002.exr")
     np.testing.assert_allclose(channels["R"].astype(np.float32), full["R"], rtol=1e-3, atol=1e-4)
     png = bpy.data.images.load(str(tmp_path / "f_0002.png"))
     assert tuple(png.size) == (48, 40)
@@ -122,9 +127,10 @@ def test_half_exr_and_png_preview(data, baseline, tmp_path):
 def test_reference_engine_agrees_with_gpu(data, tmp_path):
     """Same scene, camera and TF table; the reference is the converged float64 integral.
 
-    Stated tolerance at step 0.25 voxel: composite max |diff| < 0.025 and RMSE < 0.0025 (measured 0.017 / 0.0018;
-    it is the GPU's first-order plain sampling: 0.034 / 0.017 / 0.0085 at steps 0.5 / 0.25 / 0.125), MIP max
-    < 0.01 and RMSE < 0.001 (measured 0.0048 / 0.0002: the sampled maximum lies below the true one).
+    Stated tolerance at step 0.25 voxel: composite max |diff| < 0.025 and RMSE < 0.0025 (measured 0.0003 /
+    0.00002 since plain sampling takes each segment's midpoint, second order: max 0.0015 / 0.0003 / 0.0001 at
+    steps 0.5 / 0.25 / 0.125; it was 0.017 / 0.0018 when first order), MIP max < 0.01 and RMSE < 0.001
+    (measured 0.0048 / 0.0002: the sampled maximum lies below the true one).
     """
     errors = {}
     for mode in ("composite", "mip"):
@@ -132,8 +138,8 @@ def test_reference_engine_agrees_with_gpu(data, tmp_path):
             cli(data["volume"], *RAW, *SMALL, "--tf", data["tf"], "--camera", "iso", "--mode", mode,
                 "--step", "0.25", "--no-jitter", "--engine", engine, "--out", tmp_path / f"{mode}_{engine}.exr",
                 check=0)
-        gpu, _ = batch.read_exr(tmp_path / f"{mode}_gpu.exr")
-        ref, header = batch.read_exr(tmp_path / f"{mode}_reference.exr")
+        gpu, _ = read_exr(tmp_path / f"{mode}_gpu.exr")
+        ref, header = read_exr(tmp_path / f"{mode}_reference.exr")
         assert header["volray.engine"] == "reference" and header["volray.tf_hash"] == data["tf_obj"].content_hash()
         diff = np.stack([gpu[c] - ref[c] for c in "RGBA"])
         errors[mode] = (float(np.abs(diff).max()), float(np.sqrt(np.mean(diff ** 2))))
@@ -153,8 +159,8 @@ def test_same_inputs_give_bit_identical_files(data, baseline, tmp_path):
     # A different seed changes the jitter, so the bytes (and the metadata) differ.
     cli(data["volume"], *RAW, *SMALL, "--tf", data["tf"], "--camera", "orbit:4", "--frames", "1", "--seed", "7",
         "--out", tmp_path / "s_####.exr", check=0)
-    seeded, header = batch.read_exr(tmp_path / "s_0001.exr")
-    base, _ = batch.read_exr(baseline["out"] / "f_0001.exr")
+    seeded, header = read_exr(tmp_path / "s_0001.exr")
+    base, _ = read_exr(baseline["out"] / "f_0001.exr")
     assert header["volray.jitter"] == "seed 8" and not np.array_equal(seeded["R"], base["R"])
 
 
@@ -219,8 +225,8 @@ def _wait_for_files(out, count, proc, timeout=60.0):
 
 def _assert_complete(out):
     for name in exr_files(out):
-        channels, _ = batch.read_exr(out / name)  # a partial EXR would not read
-        assert set(channels) == set(batch.EXR_CHANNELS) and channels["A"].shape == (40, 48), name
+        channels, _ = read_exr(out / name)  # a partial EXR would not read
+        assert set(channels) == set(EXR_CHANNELS) and channels["A"].shape == (40, 48), name
 
 
 def test_killed_run_leaves_no_partial_frame_and_resume_completes(data, tmp_path):
@@ -291,7 +297,8 @@ def test_blend_renders_through_the_blender_b_route(volray, data, tmp_path):
               "from tools.volray_dev import registered_extension; registered_extension()\n"
               f"bpy.ops.wm.open_mainfile(filepath={str(blend)!r})\n"
               "bpy.ops.render.render(animation=True)\n")
-    result = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+    result = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                            check=False)
     assert result.returncode == 0, result.stderr[-3000:]
     frames = sorted((tmp_path / "frames").glob("f_*.exr"))
     assert [p.name for p in frames] == ["f_0001.exr", "f_0002.exr"]
@@ -300,7 +307,7 @@ def test_blend_renders_through_the_blender_b_route(volray, data, tmp_path):
         header = dict(exr.parts[0].header)
     assert {"ViewLayer.Combined.R", "ViewLayer.Combined.A", "ViewLayer.Depth.Z",
             "ViewLayer.VolRay Samples.X"} <= set(channels)
-    assert header["VolRay Version"] == batch.volray_version() and header["VolRay Engine"] == "gpu"
+    assert header["VolRay Version"] == volray_version() and header["VolRay Engine"] == "gpu"
     assert header["VolRay TF Hash"] == data["tf_obj"].content_hash() and header["VolRay Jitter"] == "seed 1"
     assert channels["ViewLayer.Combined.A"].max() > 0.05
 
@@ -308,7 +315,7 @@ def test_blend_renders_through_the_blender_b_route(volray, data, tmp_path):
     cli(data["volume"], *RAW, "--tf", data["tf"], "--camera-from", blend, "--out", tmp_path / "cli_####.exr",
         check=0)
     for frame in (1, 2):
-        mine, _ = batch.read_exr(tmp_path / f"cli_{frame:04d}.exr")
+        mine, _ = read_exr(tmp_path / f"cli_{frame:04d}.exr")
         with OpenEXR.File(str(tmp_path / "frames" / f"f_{frame:04d}.exr"), separate_channels=True) as exr:
             theirs = {n: np.array(c.pixels) for part in exr.parts for n, c in part.channels.items()}
         for c in "RGBA":
@@ -318,18 +325,18 @@ def test_blend_renders_through_the_blender_b_route(volray, data, tmp_path):
 
 
 def test_generated_camera_matches_blender_projection(volray, data):
+    from volray.addon.batch.frame_renderer import FrameRenderer
+    from volray.addon.batch.job import plan_job
     from volray.addon.blender import engine
 
-    from tools.batch_render import FrameRenderer, plan_job
-
-    job = plan_job(batch.parse_args([str(data["volume"]), *RAW, "--size", "64x40", "--camera", "orbit:8"]))
+    job = plan_job(batch_args.parse_args([str(data["volume"]), *RAW, "--size", "64x40", "--camera", "orbit:8"]))
     renderer = FrameRenderer(job)
     renderer.setup()
     for frame in (1, 4):
         renderer._place_camera(frame)
         depsgraph = bpy.context.evaluated_depsgraph_get()
         view, projection = engine.camera_matrices(depsgraph, renderer.camera, 64, 40)
-        pose = batch.camera_for_frame(batch.CameraSpec("orbit", 8), frame, 1, np.array(job.box_corners), 64, 40)
+        pose = cameras.camera_for_frame(cameras.CameraSpec("orbit", 8), frame, 1, np.array(job.box_corners), 64, 40)
         np.testing.assert_allclose(view, pose.view, rtol=1e-6, atol=1e-4)  # Blender stores float32
         np.testing.assert_allclose(projection, pose.projection, rtol=1e-5, atol=1e-6)
 
@@ -383,8 +390,91 @@ def test_failing_frame_stops_the_run_or_is_skipped_with_keep_going(data, tmp_pat
 def test_time_series_frames_follow_the_files(data, tmp_path):
     cli(data["folder"] / "seq_####.raw", *RAW, *SMALL, "--tf", data["tf"], "--out", tmp_path / "f_####.exr", check=0)
     assert exr_files(tmp_path) == ["f_0001.exr", "f_0002.exr", "f_0003.exr"]
-    headers = [batch.read_exr(tmp_path / name) for name in exr_files(tmp_path)]
+    headers = [read_exr(tmp_path / name) for name in exr_files(tmp_path)]
     assert [h["volray.source"] for _c, h in headers] == ["seq_0001.raw", "seq_0002.raw", "seq_0003.raw"]
     alphas = [c["A"].sum() for c, _h in headers]
     assert alphas[0] > alphas[1] > alphas[2]  # volume ** frame: less dense every frame
     assert os.environ.get("VOLRAY_NO_SUCH_SWITCH") is None
+
+
+# -- Blender reads the files -------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("half", [False, True])
+def test_blender_loads_the_exr_files(data, baseline, tmp_path, half):
+    """Blender's own image reader takes VolRay's EXR: size, float buffer and the premultiplied RGBA, bit for bit."""
+    if half:
+        cli(data["volume"], *RAW, *SMALL, "--tf", data["tf"], "--camera", "orbit:4", "--frames", "2", "--half",
+            "--out", tmp_path / "f_####.exr", check=0)
+    path = (tmp_path if half else baseline["out"]) / "f_0002.exr"
+    channels, _ = read_exr(path)
+    image = bpy.data.images.load(str(path))
+    try:
+        assert tuple(image.size) == (48, 40) and image.is_float and image.file_format == "OPEN_EXR"
+        pixels = np.array(image.pixels[:], dtype=np.float32).reshape(40, 48, 4)
+    finally:
+        bpy.data.images.remove(image)
+    rgba = np.stack([channels[c].astype(np.float32) for c in "RGBA"], axis=-1)[::-1]  # Blender: row 0 at the bottom
+    np.testing.assert_array_equal(pixels, rgba)
+    assert pixels[..., 3].max() > 0.05
+
+
+# -- the blender -c volray route (the registered command, in this process) ------------------------------------------
+
+
+@pytest.fixture
+def command(volray, monkeypatch):
+    """The function the extension registers as ``blender -c volray`` (captured from register_cli_command).
+
+    There is no ``blender`` binary in the bpy module to run ``-c``, so the command module is registered again with
+    ``register_cli_command`` wrapped, and the test calls the function Blender would call.
+    """
+    from volray.addon.batch import command as command_module
+
+    captured = {}
+    real = bpy.utils.register_cli_command
+
+    def capture(name, fn):
+        captured[name] = fn
+        return real(name, fn)
+
+    command_module.unregister()
+    monkeypatch.setattr(bpy.utils, "register_cli_command", capture)
+    command_module.register()
+    monkeypatch.undo()
+    return captured["volray"]
+
+
+def test_command_renders_the_same_files_as_volray_render(command, data, baseline, tmp_path, capsys):
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    status = command(["render", str(data["volume"]), *RAW, *SMALL, "--tf", str(data["tf"]), "--camera", "orbit:4",
+                      "--frames", "2-3", "--out", str(tmp_path / "f_####.exr")])
+    assert status == 0, capsys.readouterr().err[-3000:]
+    assert exr_files(tmp_path) == ["f_0002.exr", "f_0003.exr"] and hidden_files(tmp_path) == []
+    for name in exr_files(tmp_path):
+        assert (tmp_path / name).read_bytes() == (baseline["out"] / name).read_bytes(), name
+    assert "2 frames written" in capsys.readouterr().out
+    assert {s: signal.getsignal(s) for s in handlers} == handlers  # the run put the signal handlers back
+
+
+@pytest.mark.parametrize("argv, status, stream, message", [
+    (["--help"], 0, "out", "usage: blender -c volray COMMAND"),
+    ([], 2, "err", "give a command"),
+    (["frobnicate"], 2, "err", "unknown command 'frobnicate'; the commands are: render"),
+    (["render", "--help"], 0, "out", "usage: blender -c volray render"),
+    (["render", "{volume}", *RAW, "--size", "12"], 2, "err", "--size must be WIDTHxHEIGHT"),
+    (["render", "{folder}/missing.nhdr"], 1, "err", "does not exist"),
+])
+def test_command_exit_status_and_messages(command, data, capsys, argv, status, stream, message):
+    argv = [a.format(volume=data["volume"], folder=data["folder"]) for a in argv]
+    assert command(argv) == status
+    output = capsys.readouterr()
+    assert message in getattr(output, stream)
+
+
+def test_scheduler_without_distributed_is_a_usage_error_naming_the_package(command, data, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as in a Python without Dask
+    status = command(["render", str(data["volume"]), *RAW, "--scheduler", "tcp://127.0.0.1:8786"])
+    err = capsys.readouterr().err
+    assert status == 2 and "usage:" in err
+    assert "--scheduler needs Dask's distributed package" in err and "pip install 'dask[distributed]'" in err

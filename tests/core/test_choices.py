@@ -5,7 +5,7 @@ import doctest
 import pytest
 
 from volray import gpu_shaders
-from volray.addon.batch import build_parser
+from volray.addon.batch.args import build_parser
 from volray.addon.core import choices, reference, transfer_function
 from volray.addon.io import binary, sequence, sequence_frames
 

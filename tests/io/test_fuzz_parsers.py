@@ -14,7 +14,7 @@ import pytest
 import hypothesis  # noqa: F401,E402 (pinned in requirements.txt: a missing one is an error)
 from hypothesis import HealthCheck, settings
 
-from volray.addon import batch
+from volray.addon.batch import args as batch
 from volray.addon.io import paraview_slicer
 from volray.addon.core import transfer_function as tfm
 from volray.addon.io import metaimage, nrrd, raw

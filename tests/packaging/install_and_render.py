@@ -8,8 +8,10 @@ import json
 import sys
 from pathlib import Path
 
-import bpy  # noqa: I001 (bpy first: it puts Blender's own modules such as addon_utils on the path)
+# isort: off
+import bpy  # first: it puts Blender's own modules such as addon_utils on the path
 import addon_utils
+# isort: on
 
 MODULE = "bl_ext.user_default.volray"
 
@@ -33,7 +35,6 @@ def main(zip_path, repo_root, out_dir):
     objects = import_module(MODULE + ".addon.blender.objects")
     tfm = import_module(MODULE + ".addon.core.transfer_function")
     tf_json = import_module(MODULE + ".addon.io.tf_json")
-    engine = import_module(MODULE + ".addon.blender.engine")
     # Not read_factory_settings: that resets the preferences and so disables the extension.
     for other in list(bpy.data.objects):
         bpy.data.objects.remove(other)
@@ -53,8 +54,9 @@ def main(zip_path, repo_root, out_dir):
     scene.render.image_settings.color_mode = "RGBA"
     scene.render.filepath = str(Path(out_dir) / "installed.exr")
     bpy.ops.render.render(write_still=True)
-    summary["errors"] = list(engine.last_render_error)
-    summary["stats"] = {k: v for k, v in engine.last_render_stats.items() if isinstance(v, (int, float))}
+    last = import_module(MODULE + ".addon.blender.session").current().last_render
+    summary["errors"] = list(last.errors)
+    summary["stats"] = {k: v for k, v in last.stats.items() if isinstance(v, (int, float))}
     summary["exr"] = scene.render.filepath
     summary["object"] = obj.name
     print("SUMMARY " + json.dumps(summary))

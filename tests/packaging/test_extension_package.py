@@ -10,11 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-
+from tools.build_extension import build, validate
 
 ROOT = Path(__file__).resolve().parents[2]
-
-from tools.build_extension import build, validate  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -57,3 +55,43 @@ def test_installed_zip_enables_and_renders_in_a_fresh_process(built_zip, tmp_pat
         rgba = np.asarray(f.channels()["RGBA"].pixels)
     assert rgba.shape == (64, 64, 4) and np.isfinite(rgba).all()
     assert rgba[..., 3].max() > 0.5 and (rgba[..., 3] > 0.01).mean() > 0.05, "the phantom must be visible"
+
+
+def test_installed_command_renders_without_openexr_or_the_repository(built_zip, tmp_path):
+    """The issue's test: the installed extension's ``blender -c volray render`` writes a complete EXR frame using
+    only what Blender ships (no OpenEXR package, nothing from the checkout)."""
+    from samples.phantom import ensure_phantom
+
+    volume = ensure_phantom(tmp_path / "samples")
+    out = tmp_path / "frames" / "f.exr"
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
+    env.pop("PYTHONPATH", None)
+    script = Path(__file__).with_name("install_and_command.py")
+    # -P: the script's folder (inside the repository) does not go on sys.path.
+    result = subprocess.run([sys.executable, "-P", str(script), str(built_zip), str(ROOT), str(volume), str(out)],
+                            capture_output=True, text=True, env=env, timeout=300, cwd=str(tmp_path))
+    lines = [ln for ln in result.stdout.splitlines() if ln.startswith("SUMMARY ")]
+    assert result.returncode == 0 and lines, result.stdout[-3000:] + result.stderr[-3000:]
+    summary = json.loads(lines[-1][len("SUMMARY "):])
+    assert summary["repository_on_path"] == [] and summary["volray_modules"] == []
+    assert summary["openexr_blocked"] and summary["install"] == ["FINISHED"] and summary["commands"] == ["volray"]
+    assert str(tmp_path / "user") in summary["module_file"], "must run the installed copy, not the repository"
+    assert (summary["help"], summary["unknown"]) == (0, 2)
+    assert summary["render"] == 0, result.stderr[-3000:]
+    assert summary["still_enabled"], "rendering must not disable the extension (no read_factory_settings)"
+
+    from exr_files import read_exr
+
+    from volray.addon.core.version import volray_version
+
+    channels, header = read_exr(out)
+    assert sorted(channels) == ["A", "B", "G", "R", "Z", "samples"]
+    assert all(c.dtype == np.float32 and c.shape == (32, 32) for c in channels.values())
+    meta = {k: v for k, v in header.items() if k.startswith("volray.")}
+    assert meta["volray.version"] == volray_version() and meta["volray.engine"] == "gpu"
+    assert meta["volray.mode"] == "composite" and meta["volray.source"] == "phantom_ct.nhdr"
+    assert meta["volray.camera"] == "iso" and meta["volray.frame"] == "1" and meta["volray.jitter"] == "seed 1"
+    assert int(meta["volray.samples_total"]) == int(channels["samples"].sum()) > 0
+    a = channels["A"]
+    assert a.max() > 0.5 and (a > 0.01).mean() > 0.05 and a[0, 0] == 0.0, "the phantom must be visible, corners empty"
+    assert np.all(channels["Z"][a == 0] == 1e10) and (channels["Z"] < 1e9).mean() > 0.05  # camera depth on hits

@@ -1,0 +1,272 @@
+"""Rendering the frames of a batch job in this bpy process, through the VOLRAY engine (or the CPU reference).
+
+``FrameRenderer(job)`` builds the scene once (``setup``), then renders any frame (``render(frame)``): the volume
+object of ``objects.create_volume_object``, a camera object set from ``cameras.camera_for_frame`` (or the
+``--camera-from`` scene's camera), ``bpy.ops.render.render`` through the VOLRAY engine, and an EXR written with
+``frame_exr.write_frame_exr`` under a temporary name. With ``engine='reference'`` it renders the same scene (same
+camera matrices, same TF table) with ``core.reference.render_reference`` in float64 instead.
+
+The extension must be registered in this process already (``blender -c volray`` runs inside the registered
+extension; a checkout registers it with ``tools.volray_dev.registered_extension``): the renderer only uses it.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..core.version import volray_version
+from ..io import tf_json
+from .args import parse_camera
+from .cameras import camera_for_frame
+from .frame_exr import exr_metadata, write_frame_exr
+from .frames import atomic_write
+from .job import BatchJob, InputError, expose_openvdb
+from .progress import FrameRecord
+
+__all__ = ["FrameAbandoned", "FrameRenderer"]
+
+
+class FrameAbandoned(RuntimeError):
+    """The run was asked to stop after a frame was rendered and before it was written."""
+
+
+# -- the engine's process state: the one place that knows where the blender layer keeps it ----------------------
+
+
+def _session():
+    """VolRay's process state (``blender.session``): last render, captured passes, cached volumes."""
+    from ..blender import session
+
+    return session.current()
+
+
+def _last_render():
+    """What the last final render left: ``.stats`` (dict), ``.errors`` (list), ``.passes`` (dict of arrays)."""
+    return _session().last_render
+
+
+def _capture_passes(on: bool):
+    """Ask the engine to keep each final render's passes as arrays (read back through ``_last_render``)."""
+    _session().capture_passes = on
+
+
+def _cached_volume(path: str, options: dict):
+    """The engine's cached ``VolumeData`` of a file (read once for the GPU and the reference)."""
+    _key, volume = _session().resources.data_cache.get(path, options)
+    return volume
+
+
+def _release_volume(path: str):
+    """Free the GPU texture of a time-series frame that was replaced (otherwise every frame stays uploaded)."""
+    if path:
+        _session().resources.release_volume(os.path.abspath(path))
+
+
+# -- the renderer ----------------------------------------------------------------------------------------------------
+
+
+class FrameRenderer:
+    """Renders frames of one job in this bpy process; ``setup`` once, then ``render(frame)`` any number of times."""
+
+    def __init__(self, job: BatchJob):
+        self.job = job
+        self.startup_seconds = 0.0
+        self._ready = False
+
+    def setup(self):
+        start = time.perf_counter()
+        import bpy
+
+        from ..blender import engine, objects
+
+        if self.job.read_options.get("grid") is not None or self.job.volume.lower().endswith(".vdb"):
+            expose_openvdb()
+        # The factory startup file, not read_factory_settings: that also resets the preferences, which disables
+        # an installed extension (this one) in the middle of its own command.
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        scene = bpy.context.scene
+        first = self.job.volume_path(self.job.frames[0])
+        try:
+            self.obj = objects.create_volume_object(scene.collection, "Volume", first, self.job.read_options,
+                                                    tf_json=self.job.tf_json)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"cannot read {first}: {exc}") from None
+        self.obj.volray.mode = self.job.mode
+        self.obj.volray.isovalue = self.job.isovalue
+        scene.volray.step_voxels = self.job.step
+        scene.volray.jitter = self.job.jitter
+        if self.job.seed:
+            scene[engine.SEED_PROPERTY] = int(self.job.seed)
+        scene.render.engine = "VOLRAY"
+        scene.render.resolution_x, scene.render.resolution_y = self.job.width, self.job.height
+        scene.render.resolution_percentage = 100
+        scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+        scene.render.film_transparent = True
+        scene.view_layers[0].use_pass_z = True
+        scene.view_settings.view_transform = "Standard"
+        settings = scene.render.image_settings
+        settings.file_format, settings.color_mode, settings.color_depth = "PNG", "RGBA", "8"
+        # PNG previews: no date / time / render time in the file, so previews are bit-identical too.
+        for stamp in ("use_stamp_date", "use_stamp_time", "use_stamp_render_time", "use_stamp_memory",
+                      "use_stamp_hostname", "use_stamp_frame_range"):
+            setattr(scene.render, stamp, False)
+        self.camera = self._camera(bpy, scene)
+        scene.camera = self.camera
+        _capture_passes(True)
+        self.scene = scene
+        self._ready = True
+        self.startup_seconds = time.perf_counter() - start
+
+    def _camera(self, bpy, scene):
+        if self.job.camera_from:
+            with bpy.data.libraries.load(self.job.camera_from) as (source, target):
+                target.scenes = source.scenes[:1]
+            source_scene = target.scenes[0]
+            camera = source_scene.camera
+            # The camera object (with its animation) joins our scene; the appended scene goes.
+            scene.collection.objects.link(camera)
+            bpy.data.scenes.remove(source_scene)
+            return camera
+        data = bpy.data.cameras.new("VolRay Camera")
+        data.sensor_fit = "VERTICAL"
+        camera = bpy.data.objects.new("VolRay Camera", data)
+        scene.collection.objects.link(camera)
+        return camera
+
+    def _place_camera(self, frame: int):
+        if self.job.camera_from:
+            return
+        from mathutils import Matrix
+
+        pose = camera_for_frame(parse_camera(self.job.camera), frame, self.job.base_frame,
+                                np.array(self.job.box_corners), self.job.width, self.job.height)
+        data = self.camera.data
+        data.angle_y = pose.fov_y
+        data.clip_start, data.clip_end = pose.near, pose.far
+        self.camera.matrix_world = Matrix(pose.camera_to_world.tolist())
+
+    def render(self, frame: int, abandon=None) -> FrameRecord:
+        """Render and write one frame; raises on failure (the caller decides whether to go on).
+
+        ``abandon()`` is asked after rendering, before writing: True raises ``FrameAbandoned`` and writes nothing.
+        """
+        if not self._ready:
+            self.setup()
+        import bpy
+
+        record = FrameRecord(frame, str(self.job.output(frame)), pixels=self.job.width * self.job.height)
+        start = time.perf_counter()
+        scene = self.scene
+        scene.frame_set(frame)
+        path = self.job.volume_path(frame)
+        if self.obj.volray.source_path != path:
+            previous = self.obj.volray.source_path
+            self.obj.volray.source_path = path
+            _release_volume(previous)
+        self._place_camera(frame)
+        if self.job.engine == "gpu":
+            passes, meta = self._render_gpu(bpy, record)
+        else:
+            passes, meta = self._render_reference(bpy, record, path)
+        record.render_seconds = time.perf_counter() - start
+        meta.update(self._metadata(frame, path))
+        if abandon is not None and abandon():
+            raise FrameAbandoned(f"frame {frame} was rendered but not written: the run was stopped")
+        write_start = time.perf_counter()
+        atomic_write(self.job.output(frame), lambda tmp: write_frame_exr(
+            tmp, passes["color"], passes["depth"], passes["samples"], half=self.job.half,
+            metadata=exr_metadata(meta)))
+        if self.job.png:
+            atomic_write(self.job.preview(frame), lambda tmp: self._save_png(bpy, tmp, passes))
+        record.write_seconds = time.perf_counter() - write_start
+        record.wall_seconds = time.perf_counter() - start
+        return record
+
+    def _render_gpu(self, bpy, record):
+        bpy.ops.render.render(write_still=False)
+        last = _last_render()
+        if last.errors:
+            raise RuntimeError("; ".join(last.errors))
+        if not last.passes:
+            raise RuntimeError("the VolRay engine produced no image (was the render cancelled?)")
+        stats = last.stats
+        record.raycast_seconds = float(stats.get("seconds", 0.0))
+        record.compile_seconds = float(stats.get("compile_seconds", 0.0))
+        record.setup_seconds = float(stats.get("setup_seconds", 0.0))
+        record.samples = int(stats.get("samples", 0))
+        passes = dict(last.passes)
+        meta = {"step_world": repr(float(stats.get("step_world", 0.0))),
+                "samples_total": record.samples, "truncated_rays": int(stats.get("truncated_rays", 0))}
+        return passes, meta
+
+    def _render_reference(self, bpy, record, path):
+        from ..blender import engine, scene_volumes
+        from ..core import reference
+        from ..core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
+
+        setup_start = time.perf_counter()
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        width, height = self.job.width, self.job.height
+        view, projection = engine.camera_matrices(depsgraph, self.scene.camera, width, height)
+        volume = _cached_volume(path, self.job.read_options)
+        matrix_world = np.array([list(r) for r in self.obj.matrix_world], dtype=np.float64)
+        texture_to_world = matrix_world @ volume.texture_to_object
+        voxel = scene_volumes.world_voxel_length(matrix_world, volume.index_to_object)
+        # The GPU's own table: same bake, looked up in float64 (Lut.lookup is the texture lookup).
+        lut = tf_json.from_json(self.job.tf_json).bake(voxel_size=voxel)
+        record.setup_seconds = time.perf_counter() - setup_start
+        cast_start = time.perf_counter()
+        rgba, info = reference.render_reference(volume.array, texture_to_world, lut.lookup, view, projection,
+                                                width, height, mode=self.job.mode, isovalue=self.job.isovalue)
+        record.raycast_seconds = time.perf_counter() - cast_start
+        record.samples = int(info.samples)
+        if self.job.mode == "iso":
+            t = np.where(np.isfinite(info.scalar), info.scalar, -1.0)
+            depth, depth_note = engine.camera_depth(t, view, projection), "surface"
+        elif self.job.mode == "average":
+            origins, dirs = pixel_rays(view, projection, width, height)
+            o_tex, d_tex = world_rays_to_texture(origins.reshape(-1, 3), dirs.reshape(-1, 3), texture_to_world)
+            t_enter, _t_exit, hit = ray_box_intersect(o_tex, d_tex)
+            t = np.where(hit, np.maximum(t_enter, 0.0), -1.0).reshape(height, width)
+            depth, depth_note = engine.camera_depth(t, view, projection), "box entry"
+        else:
+            depth = np.full((height, width), 1e10, dtype=np.float32)
+            depth_note = "not computed by the reference engine in this mode (1e10 everywhere)"
+        passes = {"color": rgba.astype(np.float32), "depth": depth,
+                  "samples": np.zeros((height, width), dtype=np.float32)}
+        meta = {"samples_total": record.samples, "depth": depth_note,
+                "samples_channel": "zero: the reference engine counts samples per frame (samples_total), "
+                                   "not per pixel",
+                "reference_converged": bool(info.converged), "reference_substeps": int(info.substeps)}
+        return passes, meta
+
+    def _metadata(self, frame: int, path: str) -> dict:
+        import bpy
+
+        return {"version": volray_version(), "blender": bpy.app.version_string, "engine": self.job.engine,
+                "mode": self.job.mode, "tf_hash": self.job.tf_hash, "tf": self.job.tf_json,
+                "step_voxels": repr(self.job.step), "frame": frame, "source": Path(path).name,
+                "isovalue": repr(self.job.isovalue) if self.job.mode == "iso" else "",
+                "camera": self.job.camera or f"from {Path(self.job.camera_from).name}",
+                "jitter": f"seed {frame + self.job.seed}" if self.job.jitter and self.job.engine == "gpu" else "off",
+                "premultiplied": "yes", "color_space": "linear Rec.709 (scene linear)",
+                "depth_unit": "world units along the camera axis; 1e10 where no hit"}
+
+    def _save_png(self, bpy, tmp: Path, passes):
+        if self.job.engine == "gpu":
+            bpy.data.images["Render Result"].save_render(str(tmp), scene=self.scene)
+            return
+        # The reference image goes through the same view transform as a float image of the scene.
+        width, height = self.job.width, self.job.height
+        image = bpy.data.images.get("VolRay Reference")
+        if image is None or tuple(image.size) != (width, height):
+            if image is not None:
+                bpy.data.images.remove(image)
+            image = bpy.data.images.new("VolRay Reference", width, height, alpha=True, float_buffer=True)
+        image.alpha_mode = "PREMUL"
+        image.pixels.foreach_set(np.ascontiguousarray(passes["color"], dtype=np.float32).ravel())
+        image.save_render(str(tmp), scene=self.scene)

@@ -1,0 +1,272 @@
+"""A batch job: everything a worker needs to render any frame of a run, as plain values, and its planning.
+
+:func:`plan_job` turns parsed arguments (``args.parse_args``) into a :class:`BatchJob`: plain values only (JSON),
+so a Dask worker gets exactly what the local process would use. It reads the first volume file (to check it, and
+for the default TF and the camera framing) and raises :class:`InputError` (exit status 1) for anything unreadable,
+``args.BatchUsageError`` (exit status 2) for arguments that do not fit the files. No bpy unless ``--camera-from``
+or a ``.vdb`` file needs it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from ..io import tf_json
+from .args import BatchUsageError
+from .cameras import box_corners
+from .frames import has_frame_number, output_path
+
+__all__ = ["BatchJob", "InputError", "expose_openvdb", "frame_error_message", "plan_job"]
+
+
+class InputError(RuntimeError):
+    """An input file cannot be used (exit status 1); the message names the file and the fix."""
+
+
+@dataclass
+class BatchJob:
+    """Everything a worker needs to render any frame of a run (JSON-serialisable).
+
+    >>> job = BatchJob("v.nhdr", {}, None, "{}", "ab", "mip", 0.5, 0.5, 48, 40, "iso", None, 1, [1, 2],
+    ...                "out/f_####.exr", False, False, "gpu", True, 0)
+    >>> BatchJob.from_json(job.to_json()) == job, str(job.output(2)), job.volume_path(7)
+    (True, 'out/f_0002.exr', 'v.nhdr')
+    """
+
+    volume: str
+    read_options: dict
+    sequence: dict | None
+    tf_json: str
+    tf_hash: str
+    mode: str
+    isovalue: float
+    step: float
+    width: int
+    height: int
+    camera: str | None
+    camera_from: str | None
+    base_frame: int
+    frames: list
+    out: str
+    png: bool
+    half: bool
+    engine: str
+    jitter: bool
+    seed: int
+    box_corners: list = field(default_factory=list)
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> BatchJob:
+        return cls(**json.loads(text))
+
+    def job_hash(self) -> str:
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+    def volume_path(self, frame: int) -> str:
+        """The file frame ``frame`` shows (sequences hold the first / last file outside their range)."""
+        if self.sequence is None:
+            return self.volume
+        from ..io.sequence import Sequence, frame_path
+
+        s = self.sequence
+        seq = Sequence(Path(s["folder"]), s["prefix"], s["suffix"], s["padding"], tuple(s["frames"]))
+        return str(frame_path(seq, frame, "extend"))
+
+    def output(self, frame: int) -> Path:
+        return output_path(self.out, frame)
+
+    def preview(self, frame: int) -> Path:
+        return self.output(frame).with_suffix(".png")
+
+
+def frame_error_message(exc: BaseException) -> str:
+    """The message of a failed frame: VolRay's own errors say what was wrong; anything else is named by type.
+
+    >>> frame_error_message(InputError("cannot read a.raw")), frame_error_message(KeyError("x"))
+    ('cannot read a.raw', "KeyError: 'x'")
+    """
+    if isinstance(exc, (InputError, RuntimeError, OSError, ValueError)):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
+def expose_openvdb():
+    """Make ``openvdb`` importable: inside Blender it is, in the bpy module it is bundled but not on the path."""
+    try:
+        import openvdb  # noqa: F401
+    except ImportError:
+        import bpy
+
+        bpy.utils.expose_bundled_modules()
+
+
+# -- planning ------------------------------------------------------------------------------------------------------
+
+
+def _read_options(args, path: Path) -> dict:
+    from ..io import raw
+    from ..io.errors import VolumeReadError
+    from ..io.formats import volume_format
+
+    try:
+        kind = volume_format(path)
+    except VolumeReadError as exc:
+        raise BatchUsageError(str(exc)) from None
+    options = {}
+    if kind == "raw":
+        given = {k: v for k, v in (("shape", args.shape), ("dtype", args.dtype), ("spacing", args.spacing),
+                                   ("header_bytes", args.header_bytes), ("byte_order", args.byte_order))
+                 if v is not None}
+        hints = raw.parse_raw_filename(path.name)
+        if (args.shape is None and hints.shape is None) or (args.dtype is None and hints.dtype is None):
+            raise BatchUsageError(
+                f"{path.name} is a raw file: give --shape X,Y,Z and --dtype T (or name it like "
+                "head_256x256x113_uint16.raw)")
+        try:
+            options["raw_options"] = {k: (list(v) if isinstance(v, tuple) else v)
+                                      for k, v in vars(hints.options(**given)).items()}
+        except VolumeReadError as exc:
+            raise BatchUsageError(str(exc)) from None
+    if kind == "vdb":
+        expose_openvdb()
+        if args.grid:
+            options["grid"] = args.grid
+    return options
+
+
+def _find_volume(spec: str):
+    """``(first file, sequence dict or None)``: a pattern (#, %0Nd) or a numbered member of >1 files is a series."""
+    from ..io.errors import VolumeReadError
+    from ..io.sequence import find_sequence
+
+    path = Path(spec).expanduser().absolute()
+    is_pattern = "#" in path.name or "%" in path.name
+    if not is_pattern:
+        if not path.exists():
+            raise InputError(f"cannot read {spec}: the file does not exist")
+        if not path.is_file():
+            raise InputError(f"cannot read {spec}: it is not a file")
+        try:
+            seq = find_sequence(path)
+        except VolumeReadError:
+            return path, None
+        if len(seq) < 2:
+            return path, None
+    else:
+        try:
+            seq = find_sequence(path)
+        except VolumeReadError as exc:
+            raise InputError(f"cannot read the sequence {spec}: {exc}") from None
+    info = {"folder": str(seq.folder), "prefix": seq.prefix, "suffix": seq.suffix, "padding": seq.padding,
+            "frames": list(seq.frames)}
+    return seq.path(seq.first), info
+
+
+def _load_tf(args, volume):
+    from ..core import transfer_function as tfm
+    from ..core import windowing
+
+    spec = args.tf
+    if spec is None:
+        domain = args.window or windowing.data_range(volume.array, percentiles=(0.5, 99.5))
+        return tfm.preset("grayscale_ramp", domain=domain)
+    if Path(spec).is_file():
+        try:
+            tf = tf_json.load_json(spec)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"cannot use the transfer function file {spec}: {exc}") from None
+        if args.window:
+            tf = replace(tf, domain=args.window)
+        return tf
+    if spec in tfm.PRESETS:
+        return tfm.preset(spec, domain=args.window)
+    if spec.lower().endswith(".json") or "/" in spec:
+        raise InputError(f"cannot read the transfer function file {spec}: it does not exist")
+    raise BatchUsageError(f"--tf {spec!r} is neither a file nor a preset; presets: {', '.join(tfm.PRESETS)}")
+
+
+def _scene_defaults(blend: str) -> dict:
+    """Frame range and resolution of a .blend's first scene (read without opening the file as the main file)."""
+    import bpy
+
+    path = Path(blend).expanduser().absolute()
+    if not path.is_file():
+        raise InputError(f"cannot read --camera-from {blend}: the file does not exist")
+    try:
+        with bpy.data.libraries.load(str(path)) as (source, target):
+            target.scenes = source.scenes[:1]
+    except (OSError, RuntimeError) as exc:
+        raise InputError(f"cannot read --camera-from {blend}: {exc}") from None
+    if not target.scenes or target.scenes[0] is None:
+        raise InputError(f"--camera-from {blend} has no scene")
+    scene = target.scenes[0]
+    try:
+        if scene.camera is None:
+            raise InputError(f"--camera-from {blend}: its scene {scene.name!r} has no active camera")
+        r = scene.render
+        return {"frames": (scene.frame_start, scene.frame_end),
+                "size": (max(1, r.resolution_x * r.resolution_percentage // 100),
+                         max(1, r.resolution_y * r.resolution_percentage // 100))}
+    finally:
+        camera = scene.camera
+        bpy.data.scenes.remove(scene)
+        if camera is not None and camera.users == 0:
+            bpy.data.objects.remove(camera)
+
+
+def plan_job(args) -> BatchJob:
+    """Check the inputs and resolve every default; raises ``InputError`` (exit 1) or ``BatchUsageError`` (exit 2).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        What ``args.parse_args`` returned.
+
+    Returns
+    -------
+    BatchJob
+        Absolute paths, the TF as JSON, the frame range, size, camera and the volume box's corners.
+    """
+    from ..io.errors import VolumeReadError
+    from ..io.formats import read_volume
+
+    first, sequence = _find_volume(args.volume)
+    options = _read_options(args, first)
+    try:
+        volume = read_volume(first, **options)
+    except (VolumeReadError, OSError) as exc:
+        raise InputError(f"cannot read {first}: {exc}") from None
+    tf = _load_tf(args, volume)
+    scene_defaults = _scene_defaults(args.camera_from) if args.camera_from else None
+    if args.frames is not None:
+        first_frame, last_frame = args.frames
+    elif scene_defaults:
+        first_frame, last_frame = scene_defaults["frames"]
+    elif sequence is not None:
+        first_frame, last_frame = sequence["frames"][0], sequence["frames"][-1]
+    elif args.camera is not None and args.camera.kind == "orbit":
+        first_frame, last_frame = 1, args.camera.orbit_frames
+    else:
+        first_frame = last_frame = 1
+    frames = list(range(first_frame, last_frame + 1))
+    if len(frames) > 1 and not has_frame_number(args.out):
+        raise BatchUsageError(f"--out {args.out} has no #### for the frame number, but {len(frames)} frames "
+                              "are to be rendered")
+    size = args.size or (scene_defaults["size"] if scene_defaults else (512, 512))
+    isovalue = args.isovalue if args.isovalue is not None else 0.5 * (tf.domain[0] + tf.domain[1])
+    corners = box_corners(volume.texture_to_object).tolist()
+    return BatchJob(
+        volume=str(first),
+        read_options=options, sequence=sequence, tf_json=tf_json.to_json(tf), tf_hash=tf.content_hash(),
+        mode=args.mode, isovalue=float(isovalue), step=float(args.step), width=size[0], height=size[1],
+        camera=None if args.camera_from else str(args.camera),
+        camera_from=str(Path(args.camera_from).absolute()) if args.camera_from else None,
+        base_frame=sequence["frames"][0] if sequence is not None else 1, frames=frames,
+        out=str(Path(args.out).absolute()), png=args.png, half=args.half, engine=args.engine, jitter=args.jitter,
+        seed=args.seed, box_corners=corners)
