@@ -33,11 +33,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from volray.addon.batch import args as batch
-from volray.addon.io import paraview_slicer
 from volray.addon.core import transfer_function as tfm
-from volray.addon.io import metaimage, nrrd, raw
+from volray.addon.io import metaimage, nrrd, paraview_slicer, raw, tf_json
 from volray.addon.io.errors import VolumeReadError
-from volray.addon.io import tf_json
 
 # -- value strategies ------------------------------------------------------------------------------------------
 
@@ -367,8 +365,8 @@ def paraview_texts(draw):
     for _ in range(draw(st.sampled_from([1, 1, 1, 2, 0]))):
         entry = {"Name": draw(st.one_of(st.text(max_size=6), JSON_VALUES)) if draw(st.integers(0, 5)) == 0
                  else "map"}
-        entry["ColorSpace"] = draw(st.one_of(st.sampled_from(paraview_slicer.PARAVIEW_COLOR_SPACES), JSON_VALUES)
-                                   if draw(st.integers(0, 5)) == 0 else st.sampled_from(paraview_slicer.PARAVIEW_COLOR_SPACES))
+        spaces = st.sampled_from(paraview_slicer.PARAVIEW_COLOR_SPACES)
+        entry["ColorSpace"] = draw(st.one_of(spaces, JSON_VALUES) if draw(st.integers(0, 5)) == 0 else spaces)
         if draw(st.integers(0, 9)):
             entry["RGBPoints"] = draw(_mutated_numbers(draw(_points_row(draw(st.integers(1, 5)), 4))))
         if draw(st.booleans()):

@@ -15,7 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
-    "AUTO_WINDOWS", "BYTE_ORDERS", "Choice", "DTYPES", "ENGINES", "FRAME_MODES", "NONFINITE_FILLS", "OBJECT_FRAME_MODES",
+    "AUTO_WINDOWS", "BYTE_ORDERS", "Choice", "DTYPES", "ENGINES", "FRAME_MODES", "NONFINITE_FILLS",
+    "OBJECT_FRAME_MODES",
     "REF_UNITS", "RENDER_MODES", "TF_PRESETS", "WINDOW_MODES", "by_id", "enum_items", "ids",
 ]
 

@@ -42,10 +42,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .choices import RENDER_MODES, ids
 from .camera import pixel_rays, ray_box_intersect, safe_reciprocal, world_rays_to_texture
-from .segment_optics import composite_front_to_back, segment_opacity
+from .choices import RENDER_MODES, ids
 from .preintegration import preintegrated_lookup
+from .segment_optics import composite_front_to_back, segment_opacity
 
 __all__ = [
     "KNOWN_MODES",

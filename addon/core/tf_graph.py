@@ -317,10 +317,10 @@ def evaluate(tree):
     >>> tf = evaluate(TreeSpec(nodes, links))
     >>> tf.domain, tf.colormap, tf.opacity_points
     ((0.0, 100.0), 'viridis', ((0.0, 0.0), (1.0, 0.5)))
-    >>> evaluate(TreeSpec(nodes[:-1], links[:3]))
+    >>> evaluate(TreeSpec(nodes[:-1], links[:3]))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    volray.addon.core.tf_graph.TreeError: the tree has no Output node: add one (Add > Output) and connect Colour and Opacity
+    volray.addon.core.tf_graph.TreeError: the tree has no Output node: add one (Add > Output) and connect ...
     """
     graph = _Graph(tree)
     out = _find_output(graph)

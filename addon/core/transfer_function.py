@@ -15,7 +15,6 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -528,8 +527,8 @@ class Lut:
         filtering, clamp-to-edge, at ``(x + 0.5) / N``). The float32 entries are used as stored.
         Hardware filtering computes the weight in fixed point with 8 fractional bits (NVIDIA
         documents this; an error up to 1/512 of the step between two entries), which this exact
-        lerp does not model; a shader that needs more does the lerp itself from two fetches. NaN values are transparent (``rgb = 0``, ``kappa = 0``),
-        as in ``TransferFunction.classify``.
+        lerp does not model; a shader that needs more does the lerp itself from two fetches. NaN values
+        are transparent (``rgb = 0``, ``kappa = 0``), as in ``TransferFunction.classify``.
 
         Parameters
         ----------

@@ -5,8 +5,8 @@ raises :class:`~addon.readers.errors.VolumeReadError` for anything wrong with th
 for the user. :func:`~addon.readers.dispatch.read_volume` picks the reader from the file name.
 """
 
-from .formats import SUPPORTED_SUFFIXES, read_volume, sanitize, volume_format
 from .errors import VolumeReadError
+from .formats import SUPPORTED_SUFFIXES, read_volume, sanitize, volume_format
 from .loaded import LoadedVolume
 from .metaimage import read_mhd
 from .nrrd import read_nhdr

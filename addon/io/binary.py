@@ -84,13 +84,15 @@ def open_for_reading(path: Path, what: str = "file"):
     try:
         return open(path, "rb")
     except FileNotFoundError:
-        raise VolumeReadError(f"{path}: {what} not found; check the path (and, for a header, its data file name)")
+        raise VolumeReadError(f"{path}: {what} not found; check the path (and, for a header, its data file "
+                              "name)") from None
     except IsADirectoryError:
-        raise VolumeReadError(f"{path}: is a folder, not a {what}; choose the volume file itself")
+        raise VolumeReadError(f"{path}: is a folder, not a {what}; choose the volume file itself") from None
     except PermissionError:
-        raise VolumeReadError(f"{path}: permission denied reading the {what}; check the file's permissions")
+        raise VolumeReadError(f"{path}: permission denied reading the {what}; check the file's permissions") from None
     except OSError as err:
-        raise VolumeReadError(f"{path}: cannot read the {what} ({err.strerror or err}); check the path and disk")
+        raise VolumeReadError(f"{path}: cannot read the {what} ({err.strerror or err}); check the path and "
+                              "disk") from err
 
 
 def offset_after_lines(path: Path, start: int, lines: int) -> int:
@@ -184,7 +186,7 @@ def read_block(
     >>> read_block(name, np.dtype(">u2"), (1, 2, 2), offset=3)
     Traceback (most recent call last):
     ...
-    volray.addon.io.errors.VolumeReadError: ...: expected 2*2*1*2 = 8 bytes after a 3-byte header, file has 15 bytes; ...
+    volray.addon.io.errors.VolumeReadError: ...: expected 2*2*1*2 = 8 bytes after a 3-byte header, file has 15 ...
     >>> os.remove(name)
     """
     path = Path(path)

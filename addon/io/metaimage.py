@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from ..core.volume import index_to_object_matrix
-from .binary import numpy_dtype, open_for_reading, read_block
 from .binary import decode_header_line as _decode_line
+from .binary import numpy_dtype, open_for_reading, read_block
 from .data_paths import check_data_file, resolve_data_file
 from .errors import VolumeReadError
 from .loaded import LoadedVolume

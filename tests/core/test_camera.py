@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from volray.addon.core import camera
-from volray.addon.core.camera import look_at, orthographic_matrix, perspective_matrix, pixel_rays, ray_box_intersect, world_rays_to_texture
+from volray.addon.core.camera import (
+    look_at,
+    orthographic_matrix,
+    perspective_matrix,
+    pixel_rays,
+    ray_box_intersect,
+    world_rays_to_texture,
+)
 
 
 def test_doctests():

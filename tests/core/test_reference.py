@@ -8,7 +8,16 @@ import pytest
 from volray.addon.core import analytic, reference
 from volray.addon.core.camera import look_at, orthographic_matrix, perspective_matrix
 from volray.addon.core.preintegration import build_preintegration_table
-from volray.addon.core.reference import KNOWN_MODES, ReferenceSettings, render_rays_reference, render_rays_stepped, render_reference, render_stepped, sample_trilinear, sample_trilinear_gradient
+from volray.addon.core.reference import (
+    KNOWN_MODES,
+    ReferenceSettings,
+    render_rays_reference,
+    render_rays_stepped,
+    render_reference,
+    render_stepped,
+    sample_trilinear,
+    sample_trilinear_gradient,
+)
 
 KINDS = ("outside", "inside", "face", "edge")
 

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from volray.addon.core import segment_optics
-from volray.addon.core.segment_optics import composite_front_to_back, composite_front_to_back_f32, naive_opacity_f32, segment_opacity, segment_opacity_f32
+from volray.addon.core.segment_optics import (
+    composite_front_to_back,
+    composite_front_to_back_f32,
+    naive_opacity_f32,
+    segment_opacity,
+    segment_opacity_f32,
+)
 
 X = np.logspace(-9, 3, 241)
 RATIOS = np.logspace(-3, 3, 37)

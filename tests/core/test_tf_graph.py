@@ -8,7 +8,17 @@ import pytest
 
 from volray.addon.core import tf_graph as tfe
 from volray.addon.core import transfer_function as tfm
-from volray.addon.core.tf_graph import ColormapParams, GradientOpacityParams, LinkSpec, NodeSpec, OpacityParams, TreeError, TreeSpec, VolumeInputParams, WindowParams
+from volray.addon.core.tf_graph import (
+    ColormapParams,
+    GradientOpacityParams,
+    LinkSpec,
+    NodeSpec,
+    OpacityParams,
+    TreeError,
+    TreeSpec,
+    VolumeInputParams,
+    WindowParams,
+)
 from volray.addon.core.transfer_function import TransferFunction
 from volray.addon.io import tf_json
 

@@ -9,7 +9,19 @@ import numpy as np
 import pytest
 
 from volray.addon.core import transfer_function
-from volray.addon.core.transfer_function import ALPHA_MAX, DEFAULT_LUT_SIZE, LUT_KINK_ERROR, MAX_LUT_SIZE, PRESETS, Lut, TransferFunction, TransferFunctionError, extinction_from_opacity, opacity_from_extinction, preset
+from volray.addon.core.transfer_function import (
+    ALPHA_MAX,
+    DEFAULT_LUT_SIZE,
+    LUT_KINK_ERROR,
+    MAX_LUT_SIZE,
+    PRESETS,
+    Lut,
+    TransferFunction,
+    TransferFunctionError,
+    extinction_from_opacity,
+    opacity_from_extinction,
+    preset,
+)
 from volray.addon.io.tf_json import from_json, load_json, save_json, to_json
 
 

@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from volray.addon.core import windowing
-from volray.addon.core.windowing import Histogram, data_range, histogram, level_width, sanitize_nonfinite, window, window_from_level_width
+from volray.addon.core.windowing import (
+    Histogram,
+    data_range,
+    histogram,
+    level_width,
+    sanitize_nonfinite,
+    window,
+    window_from_level_width,
+)
 
 
 def test_doctests():

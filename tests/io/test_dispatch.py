@@ -7,7 +7,7 @@ import pytest
 from reader_samples import asymmetric, write_mhd, write_nhdr, write_raw
 
 from volray.addon import io as volray_io
-from volray.addon.io import binary, data_paths, formats, errors, loaded, read_volume, sanitize
+from volray.addon.io import binary, data_paths, errors, formats, loaded, read_volume, sanitize
 from volray.addon.io.errors import VolumeReadError
 
 
@@ -119,8 +119,8 @@ def test_sanitize_edge_cases():
 def test_negate_flips_signed_values_and_refuses_unsigned(tmp_path):
     import numpy as np
 
-    from volray.addon.io.formats import read_volume
     from volray.addon.io.errors import VolumeReadError
+    from volray.addon.io.formats import read_volume
 
     values = np.array([-1.5, 0.0, 2.0, 3.0], dtype=np.float32)
     (tmp_path / "ls_4x1x1_float32.raw").write_bytes(values.tobytes())

@@ -8,19 +8,16 @@ the smallest inputs the fuzzer found, one per bug.
 import gzip
 import re
 
+import hypothesis  # noqa: F401,E402 (pinned in requirements.txt: a missing one is an error)
 import numpy as np
 import pytest
-
-import hypothesis  # noqa: F401,E402 (pinned in requirements.txt: a missing one is an error)
 from hypothesis import HealthCheck, settings
 
-from volray.addon.batch import args as batch
-from volray.addon.io import paraview_slicer
-from volray.addon.core import transfer_function as tfm
-from volray.addon.io import metaimage, nrrd, raw
-from volray.addon.io.errors import VolumeReadError
 from tools import fuzz
-from volray.addon.io import tf_json
+from volray.addon.batch import args as batch
+from volray.addon.core import transfer_function as tfm
+from volray.addon.io import metaimage, nrrd, paraview_slicer, raw, tf_json
+from volray.addon.io.errors import VolumeReadError
 
 #: Examples per target: sized so the whole file runs in about 25 s on the 2-core CI machine.
 EXAMPLES = {"raw_name": 2000, "nrrd": 800, "mhd": 800, "tf_json": 800, "paraview": 600, "slicer_vp": 800, "cli": 1000}

@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from volray.addon.io import paraview_slicer
 from volray.addon.core.colormaps import srgb_to_linear
-from volray.addon.io.paraview_slicer import parse_paraview_json, parse_slicer_vp
 from volray.addon.core.transfer_function import TransferFunctionError
+from volray.addon.io import paraview_slicer
+from volray.addon.io.paraview_slicer import parse_paraview_json, parse_slicer_vp
 
 
 def test_doctests():

@@ -38,6 +38,7 @@ def fragment_source() -> str:
 def get_pow_shader(ref_length_world: float):
     """Compiled program for one ``L_ref`` (a define); returns ``(shader, compile_seconds)``."""
     import gpu
+
     from volray.gpu_shaders import create_info
 
     key = float(ref_length_world)
