@@ -18,6 +18,7 @@ Other modules import this one and never the other way round: it is the bottom of
 
 from __future__ import annotations
 
+import atexit
 from dataclasses import dataclass, field
 
 import bpy
@@ -177,12 +178,20 @@ class Session:
         """Start the session (register): the handlers that free a file's state when another is loaded
         or Blender exits."""
         self.handlers.add("load_pre", _on_load_pre)
-        self.handlers.add("exit_pre", self._on_exit_pre)
+        if hasattr(bpy.app.handlers, "exit_pre"):
+            self.handlers.add("exit_pre", self._on_exit_pre)
+        else:
+            # Blender 5.0 has no exit_pre: without this, the GPU objects held here are freed by the last
+            # garbage collection of interpreter exit, after the GPU module is gone, and the process ends in a
+            # segmentation fault (seen in every background render). atexit runs before that teardown.
+            atexit.unregister(self._on_exit_pre)  # once, however often the session is opened
+            atexit.register(self._on_exit_pre)
         self.is_open = True
 
     def close(self) -> None:
         """End the session (unregister): every handler removed, every resource and cached result freed."""
         self.handlers.remove_all()
+        atexit.unregister(self._on_exit_pre)
         self.forget_file()
         self.pictures.clear()
         self.last_render.clear()

@@ -66,8 +66,10 @@ def test_the_session_adds_each_handler_once_and_removes_them_all(volray):
     from tools.volray_dev import registered_extension, unregister_extension
     from volray.addon.blender import session
 
+    # Blender 5.0 has no exit_pre (the session frees its GPU objects through atexit there).
+    events = [e for e in ("load_pre", "exit_pre", "depsgraph_update_post") if hasattr(bpy.app.handlers, e)]
+
     def volray_handlers():
-        events = ("load_pre", "exit_pre", "depsgraph_update_post")
         return {event: [fn.__name__ for fn in getattr(bpy.app.handlers, event)
                         if getattr(fn, "__module__", "").startswith("volray")] for event in events}
 
@@ -77,9 +79,10 @@ def test_the_session_adds_each_handler_once_and_removes_them_all(volray):
     state = session.current()
     expected = {"load_pre": ["_on_load_pre"], "exit_pre": ["_on_exit_pre"],
                 "depsgraph_update_post": ["on_depsgraph_update"]}
-    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (3, 1)
+    expected = {event: expected[event] for event in events}
+    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (len(events), 1)
     state.open()  # opening an open session again adds nothing
-    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (3, 1)
+    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (len(events), 1)
     cli = state.handlers.counts()["cli"]
     state.handlers.add_cli_command("volray_session_test", lambda argv: 0)
     state.handlers.add_cli_command("volray_session_test", lambda argv: 0)
