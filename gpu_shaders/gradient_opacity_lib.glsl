@@ -1,6 +1,6 @@
 /* Opacity modulation by gradient magnitude (compiled in only when the TF has it): a table of
- * factors over |grad v| in [0, g_max] (data units per world unit), constant beyond; the factor
- * scales the extinction. */
+ * factors over |grad v| in [0, g_max] (stored units per world unit: pack_params converts g_max), constant
+ * beyond; the factor scales the extinction. */
 
 float gradient_opacity_factor(float magnitude)
 {

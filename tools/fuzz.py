@@ -84,7 +84,7 @@ def check_raw_name(name: str) -> None:
     try:
         options = hints.options()
     except VolumeReadError as exc:
-        assert hints.shape is None, (hints, exc)
+        assert hints.shape is None or hints.ambiguity, (hints, exc)  # no size, or two type words: refused
         return False
     assert options.shape == hints.shape, (options, hints)
     return True

@@ -65,6 +65,8 @@ def _raw_layout(path: Path, raw_options) -> dict:
     if unknown:
         raise VolumeReadError(f"unknown raw option(s) {', '.join(unknown)}; known: {', '.join(RAW_KEYS)}")
     hints = raw.parse_raw_filename(path.name)
+    if given.get("dtype") is None and hints.ambiguity:
+        raise VolumeReadError(hints.ambiguity)
     missing = [label for key, label in (("shape", "dimensions"), ("dtype", "voxel type"))
                if given.get(key) is None and getattr(hints, key) is None]
     if missing:
@@ -131,9 +133,19 @@ def _stored(path: str, relative: bool) -> str:
     return path
 
 
-def _messages(name: str, volume) -> list:
+def storage_plan(key, volume):
+    """How the volume's values will be stored on the GPU (``core.texture_formats``): one streaming pass over
+    the data, cached under its data key where the renderer looks for it (``render.draw_items``)."""
+    from ..core.texture_formats import plan_for_array
+
+    return session.current().resources.cached("storage_plan", key, lambda: plan_for_array(volume.array))
+
+
+def _messages(name: str, volume, plan=None) -> list:
     meta = volume.metadata
     out = []
+    if plan is not None and plan.note:
+        out.append(("WARNING", f"VolRay: {name}: {plan.note}"))
     count = int(meta.get("nonfinite_count", 0))
     if count:
         fill = meta.get("nonfinite_fill", "zero")
@@ -163,7 +175,7 @@ def import_volume_report(path, collection=None, *, name=None, raw_options=None, 
         read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), frame_offset, frame_mode)
     options, settings = read_options_for(read_path, raw_options=raw_options, grid=grid, nonfinite=nonfinite,
                                          memory_budget_bytes=memory_budget_bytes, downsample=downsample)
-    _key, volume = session.current().resources.data_cache.get(read_path, options)  # every read error is here
+    key, volume = session.current().resources.data_cache.get(read_path, options)  # every read error is here
     if sequence:
         settings.update(use_sequence=True, frame_offset=int(frame_offset), frame_mode=str(frame_mode).lower())
     name = name or _object_name(Path(abs_path), seq)
@@ -179,7 +191,7 @@ def import_volume_report(path, collection=None, *, name=None, raw_options=None, 
                                         blender_sequence=blender_sequence, **settings)
     else:
         obj = objects.create_volume_object(collection, name, stored, options, tf_json, volume=volume, **settings)
-    return ImportResult(obj, volume, _messages(obj.name, volume))
+    return ImportResult(obj, volume, _messages(obj.name, volume, storage_plan(key, volume)))
 
 
 def import_volume(path, collection=None, **read_options):
@@ -249,8 +261,8 @@ def use_volray_for_volume_object(obj, *, grid=None, nonfinite="zero", memory_bud
         read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), offset, mode)
     options, implied = read_options_for(read_path, grid=grid, nonfinite=nonfinite,
                                         memory_budget_bytes=memory_budget_bytes, downsample=downsample)
-    _key, volume = session.current().resources.data_cache.get(read_path, options)
+    key, volume = session.current().resources.data_cache.get(read_path, options)
     settings.update(implied)
     objects.apply_settings(obj, data.filepath, options, obj.volray.tf_json, **settings)
-    return _messages(obj.name, volume) + notes
+    return _messages(obj.name, volume, storage_plan(key, volume)) + notes
 

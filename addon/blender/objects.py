@@ -33,6 +33,29 @@ def _box_mesh(name: str, texture_to_object: np.ndarray):
     return mesh
 
 
+#: ID property with the isovalue at full precision: Blender's FloatProperty is float32, which cannot hold a value
+#: such as 2^30 + 30 (int32 data near 2^30). Used while ``volray.isovalue`` still shows its float32 rounding.
+PRECISE_ISOVALUE = "volray_isovalue_f64"
+
+
+def set_isovalue(obj, value: float) -> None:
+    """Set an object's isovalue (data units) keeping its full precision beside the float32 property."""
+    obj.volray.isovalue = float(value)
+    obj[PRECISE_ISOVALUE] = float(value)
+
+
+def isovalue_of(obj) -> float:
+    """The isovalue to draw: the precise one, unless the float32 property was changed since (in the UI).
+
+    ``np.float32`` of both is compared, so the property's own rounding of the precise value counts as unchanged.
+    """
+    shown = float(obj.volray.isovalue)
+    precise = obj.get(PRECISE_ISOVALUE)
+    if precise is not None and np.float32(precise) == np.float32(shown):
+        return float(precise)
+    return shown
+
+
 def apply_settings(obj, source_path: str, options: dict, tf_json: str = "", **settings) -> None:
     """Fill ``obj.volray``: source path, read options (JSON), TF and any other VolRay object setting by name."""
     vr = obj.volray
@@ -40,7 +63,10 @@ def apply_settings(obj, source_path: str, options: dict, tf_json: str = "", **se
     vr.read_options = json.dumps(options, sort_keys=True)
     vr.tf_json = tf_json
     for name, value in settings.items():
-        setattr(vr, name, value)
+        if name == "isovalue":
+            set_isovalue(obj, value)
+        else:
+            setattr(vr, name, value)
     vr.is_volume = True
 
 

@@ -2,6 +2,8 @@
 
 import bpy
 
+from ..core.choices import EVALUATED_MODES
+
 
 def draw_render_settings(layout, settings):
     """Scene-wide quality and limits (Properties > Render and the 3D view's sidebar)."""
@@ -24,6 +26,8 @@ def draw_object_settings(layout, settings):
     layout.prop(settings, "mode")
     if settings.mode == "iso":
         layout.prop(settings, "isovalue")
+    if settings.mode in EVALUATED_MODES:
+        layout.prop(settings, "evaluation")
     if settings.mode == "composite":
         layout.prop(settings, "shading")
     layout.prop(settings, "use_sequence")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "AUTO_WINDOWS", "BYTE_ORDERS", "Choice", "DTYPES", "ENGINES", "FRAME_MODES", "NONFINITE_FILLS",
-    "OBJECT_FRAME_MODES",
+    "EVALUATED_MODES", "EVALUATIONS", "OBJECT_FRAME_MODES",
     "REF_UNITS", "RENDER_MODES", "TF_PRESETS", "WINDOW_MODES", "by_id", "enum_items", "ids",
 ]
 
@@ -64,6 +64,19 @@ RENDER_MODES = (
     RenderMode("iso", "Isosurface", "First surface where the value reaches the isovalue, shaded with a headlight",
                "march_iso.glsl"),
 )
+
+#: How MIP, MinIP, average and the isosurface evaluate the field along a ray (the shader feature 'sampled' is
+#: the second).
+EVALUATIONS = (
+    Choice("exact", "Exact per Cell",
+           "The trilinear field itself in every voxel cell the ray crosses: its exact extremum (MIP, MinIP), "
+           "mean (average) or first crossing (isosurface); agrees with the reference at any step"),
+    Choice("sampled", "Sampled",
+           "Only the values at the step's sample points (the isosurface refined by bisection, the mean by "
+           "trapezoids): misses peaks and thin surfaces between samples; cheaper at small steps"),
+)
+#: The render modes the evaluation applies to.
+EVALUATED_MODES = ("mip", "minip", "average", "iso")
 
 ENGINES = (
     Choice("gpu", "GPU", "The GLSL ray caster"),

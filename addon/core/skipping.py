@@ -22,7 +22,8 @@ __all__ = ["MacroGrid", "build_macro_grid", "occupancy", "occupied_bounds", "ran
 
 @dataclass(frozen=True)
 class MacroGrid:
-    """Per-macro-cell minimum and maximum (data units), shape ``(cz, cy, cx)``, float32."""
+    """Per-macro-cell minimum and maximum (data units), shape ``(cz, cy, cx)``, float64 (float32 would merge the
+    values of offset data, such as int32 values near 2^30, and hide cells the TF shows)."""
 
     minimum: np.ndarray
     maximum: np.ndarray
@@ -65,7 +66,7 @@ def build_macro_grid(array: np.ndarray, cell: int = 8) -> MacroGrid:
     for axis in range(3):
         lo = _axis_reduce(lo, axis, cell, np.minimum)
         hi = _axis_reduce(hi, axis, cell, np.maximum)
-    return MacroGrid(lo.astype(np.float32), hi.astype(np.float32), cell)
+    return MacroGrid(lo.astype(np.float64), hi.astype(np.float64), cell)
 
 
 def range_max_table(values: np.ndarray) -> list:

@@ -187,6 +187,8 @@ def read_volume(
 
 def _options_from_name(path: Path) -> raw.RawOptions:
     hints = raw.parse_raw_filename(path.name)
+    if hints.ambiguity:
+        raise VolumeReadError(hints.ambiguity)
     missing = [label for label, value in (("dimensions", hints.shape), ("voxel type", hints.dtype)) if value is None]
     if missing:
         raise VolumeReadError(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -233,29 +233,61 @@ class RawFilenameHints:
     ----------
     shape : (int, int, int) or None
     dtype : str or None
-        Canonical code (``'u16'`` ...).
+        Canonical code (``'u16'`` ...); None also when the name holds words of two different types.
     spacing : (float, float, float) or None
     byte_order : {'little', 'big'} or None
+    type_words : tuple of str
+        The voxel-type words of a name that holds two different types (``('short', 'uint8')``), else empty:
+        the name is ambiguous and the type must be given (``ambiguity`` says so).
     """
 
     shape: tuple | None = None
     dtype: str | None = None
     spacing: tuple | None = None
     byte_order: str | None = None
+    type_words: tuple = field(default=(), repr=False)
+
+    @property
+    def ambiguity(self) -> str:
+        """Why the name's voxel type cannot be taken from it ('' when it can, or when it gives none).
+
+        >>> print(parse_raw_filename("short_64x64x64_uint8.raw").ambiguity)  # doctest: +NORMALIZE_WHITESPACE
+        short_64x64x64_uint8.raw: the name holds two voxel types, 'short' (i16) and 'uint8' (u8);
+        give the type explicitly (the import option, or --dtype)
+        """
+        if len(self.type_words) < 2:
+            return ""
+        words = ", ".join(f"{w!r} ({_DTYPE_ALIASES[w]})" for w in self.type_words[:-1])
+        last = self.type_words[-1]
+        return (f"{self._name}: the name holds {len(self.type_words) if len(self.type_words) > 2 else 'two'} voxel "
+                f"types, {words} and {last!r} ({_DTYPE_ALIASES[last]}); give the type explicitly (the import "
+                "option, or --dtype)")
+
+    _name: str = field(default="the file name", repr=False, compare=False)
 
     def options(self, **overrides) -> RawOptions:
         """``RawOptions`` from the hints, with ``overrides`` taking precedence.
 
         >>> parse_raw_filename("bonsai_256x256x256_uint8.raw").options(spacing=(1, 1, 2)).spacing
         (1.0, 1.0, 2.0)
+        >>> parse_raw_filename("short_64x64x64_uint8.raw").options()
+        Traceback (most recent call last):
+        ...
+        volray.addon.io.errors.VolumeReadError: short_64x64x64_uint8.raw: the name holds two voxel types, ...
+        >>> parse_raw_filename("short_64x64x64_uint8.raw").options(dtype="u8").dtype
+        'u8'
         """
-        values = {k: v for k, v in vars(self).items() if v is not None}
+        if self.ambiguity and overrides.get("dtype") is None:
+            raise VolumeReadError(self.ambiguity)
+        values = {k: v for k, v in vars(self).items() if v is not None and k in _OPTION_FIELDS}
         values.update(overrides)
         if "shape" not in values:
             raise VolumeReadError("the file name does not give the dimensions; enter x, y and z sizes")
         return RawOptions(**values)
 
 
+# The hints that are RawOptions fields.
+_OPTION_FIELDS = ("shape", "dtype", "spacing", "byte_order")
 # Three numbers joined by 'x', not part of a longer run of numbers and x's (so "256x256x128x2" is no triple).
 _NUMBER = r"(\d+(?:\.\d+)?)"
 _TRIPLE = re.compile(rf"(?<![\d.])(?<!\dx){_NUMBER}x{_NUMBER}x{_NUMBER}(?!\d|\.\d|x\d)", re.IGNORECASE)
@@ -278,7 +310,9 @@ def parse_raw_filename(name) -> RawFilenameHints:
     Recognises ``NxNxN`` dimensions (the first triple of whole numbers), a triple with a decimal point as
     spacing (``1.0x1.0x2.5``), voxel types as words (``uint16``, ``u16``, ``8bit``, ``float32``, ``double`` ...;
     ``16bit`` is taken as unsigned) and byte-order words (``be``, ``le``, ``bigendian`` ...). Only the file
-    name is looked at, never its folders. Anything unrecognised is ignored; this never raises.
+    name is looked at, never its folders. Anything unrecognised is ignored; this never raises. A name with
+    words of two different voxel types (``short_..._uint8.raw``) gives no type: ``hints.ambiguity`` names both
+    and ``hints.options()`` refuses unless the type is given.
 
     Parameters
     ----------
@@ -314,9 +348,14 @@ def parse_raw_filename(name) -> RawFilenameHints:
         elif shape is None:
             values = tuple(int(p) for p in parts)
             shape = values if all(v > 0 for v in values) else None
+    type_words = {}  # canonical type -> the first word that named it
     for token in re.split(r"[_\-.\s]+", stem.lower()):
-        if dtype is None and token in _DTYPE_ALIASES and token not in _AMBIGUOUS_WORDS:
-            dtype = _DTYPE_ALIASES[token]
+        if token in _DTYPE_ALIASES and token not in _AMBIGUOUS_WORDS:
+            type_words.setdefault(_DTYPE_ALIASES[token], token)
         elif byte_order is None and token in _BYTE_ORDERS:
             byte_order = _BYTE_ORDERS[token]
-    return RawFilenameHints(shape=shape, dtype=dtype, spacing=spacing, byte_order=byte_order)
+    if len(type_words) == 1:
+        dtype = next(iter(type_words))
+    conflict = tuple(type_words.values()) if len(type_words) > 1 else ()
+    return RawFilenameHints(shape=shape, dtype=dtype, spacing=spacing, byte_order=byte_order, type_words=conflict,
+                            _name=base)

@@ -31,7 +31,8 @@ MAX_PER_KIND = 8
 class Resources:
     """What ``prepare_items`` asks for: one volume texture, one LUT, any other derived resource by key."""
 
-    def gpu_volume(self, key, array):
+    def gpu_volume(self, key, array, plan=None):
+        """The texture of ``array`` stored by ``plan`` (``core.texture_formats``; default: the array's own)."""
         raise NotImplementedError
 
     def gpu_lut(self, key, bake):
@@ -50,8 +51,8 @@ class Resources:
 class Uncached(Resources):
     """Builds every resource anew (tests, benchmarks): nothing outlives the draw items."""
 
-    def gpu_volume(self, _key, array):
-        return textures.upload_volume(array)
+    def gpu_volume(self, _key, array, plan=None):
+        return _upload(array, plan)
 
     def gpu_lut(self, _key, bake):
         lut = bake()
@@ -59,6 +60,11 @@ class Uncached(Resources):
 
     def cached(self, _kind, _key, factory):
         return factory()
+
+
+def _upload(array, plan):
+    # textures.upload_volume is looked up at each call, so a test can stand in for the upload.
+    return textures.upload_volume(array) if plan is None else textures.upload_volume(array, plan)
 
 
 def _data_key(key):
@@ -104,12 +110,12 @@ class ResourceCache(Resources):
 
     # -- volumes ---------------------------------------------------------------------------------------------
 
-    def gpu_volume(self, key, array):
+    def gpu_volume(self, key, array, plan=None):
         """Uploaded texture for a data key; uploads once per key."""
         entry = self._volumes.get(key)
         if entry is None:
             self._drop_older_versions(key)
-            entry = textures.upload_volume(array)  # looked up here, so a test can stand in for the upload
+            entry = _upload(array, plan)
             self._volumes[key] = entry
             self._count("volume")
             self._evict_volumes()

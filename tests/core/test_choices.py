@@ -17,7 +17,8 @@ def test_doctests():
 
 @pytest.mark.parametrize("table", [choices.RENDER_MODES, choices.TF_PRESETS, choices.DTYPES, choices.BYTE_ORDERS,
                                    choices.NONFINITE_FILLS, choices.FRAME_MODES, choices.REF_UNITS,
-                                   choices.WINDOW_MODES, choices.AUTO_WINDOWS, choices.ENGINES])
+                                   choices.WINDOW_MODES, choices.AUTO_WINDOWS, choices.ENGINES,
+                                   choices.EVALUATIONS])
 def test_identifiers_are_unique_and_described(table):
     assert len(set(choices.ids(table))) == len(table)
     assert all(c.label and c.description for c in table)
@@ -35,6 +36,9 @@ def test_every_consumer_offers_exactly_the_table():
     assert tuple(actions["mode"].choices) == modes
     assert tuple(actions["engine"].choices) == choices.ids(choices.ENGINES)
     assert tuple(actions["byte_order"].choices) == choices.ids(choices.BYTE_ORDERS)
+    assert tuple(actions["evaluation"].choices) == choices.ids(choices.EVALUATIONS)
+    assert gpu_shaders.CELL_MODES == choices.EVALUATED_MODES
+    assert all("sampled" in gpu_shaders.MODE_FEATURES[m] for m in choices.EVALUATED_MODES)
 
 
 def test_every_render_mode_has_a_march_shader():

@@ -230,3 +230,34 @@ def test_filename_hints_become_options(tmp_path):
     np.testing.assert_allclose(vol.index_to_object, expected_index_to_object())
     with pytest.raises(VolumeReadError, match="dimensions"):
         raw.parse_raw_filename("plain.raw").options()
+
+
+@pytest.mark.parametrize("name, words", [
+    ("short_64x64x64_uint8.raw", ("short", "uint8")),
+    ("ct_16bit_8x8x8_float32.raw.gz", ("16bit", "float32")),
+    ("a_u8_double_int16_2x2x2.raw", ("u8", "double", "int16")),
+])
+def test_two_type_words_are_refused_naming_both(tmp_path, name, words):
+    """A name with words of different voxel types is ambiguous: no type is taken from it, and reading it
+    without an explicit type is refused with a message naming every word."""
+    hints = raw.parse_raw_filename(name)
+    assert hints.dtype is None and hints.type_words == words
+    assert all(repr(w) in hints.ambiguity for w in words) and "explicitly" in hints.ambiguity
+    with pytest.raises(VolumeReadError, match="explicitly") as caught:
+        hints.options()
+    assert all(repr(w) in str(caught.value) for w in words)
+    assert hints.options(dtype="u8").dtype == "u8"  # an explicit type settles it
+
+
+def test_same_type_twice_is_not_ambiguous():
+    hints = raw.parse_raw_filename("ct_uint16_64x64x64_u16.raw")
+    assert hints.dtype == "u16" and not hints.ambiguity
+
+
+def test_ambiguous_name_refused_when_read_by_name(tmp_path):
+    from volray.addon.io import read_volume
+
+    path = write_raw(tmp_path, np.zeros((2, 2, 2), np.uint8), name="short_2x2x2_uint8.raw")
+    with pytest.raises(VolumeReadError, match=r"'short' \(i16\) and 'uint8' \(u8\); give the type explicitly"):
+        read_volume(path)
+    assert read_volume(path, raw_options={"shape": (2, 2, 2), "dtype": "u8"}).array.dtype == np.uint8
