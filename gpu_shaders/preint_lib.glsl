@@ -1,19 +1,113 @@
-/* Pre-integrated segments: table[back][front] holds rgb = C / A and a = tau for length dt,
- * over the LUT's positions, sampled bilinearly (docs/CONVENTIONS.md). */
+/* Pre-integrated segments over the full LUT (docs/CONVENTIONS.md, "Pre-integration"; the float64 replay
+ * is addon/core/preintegration.py, function by function). preint_tx is N x 3 texels, N = lut_map.z, the
+ * LUT's entries: row 0 the prefix integrals K (a) and Q = integral of Chat kappa (rgb) over LUT positions
+ * [0, i], rounded to float32; row 1 what that rounding left; row 2 the entries (rgb = Chat, a = kappa).
+ * Read with texelFetch only: no filtering, so Blender 5.0 and 5.3 compute the same. */
 
-vec4 preintegrated_segment(float value_front, float value_back)
+/* A value v's place in the table: position p in LUT cells (clamped to the LUT), its cell i and fraction f,
+ * the cell's entry and slope, and the prefix integrals up to p as hi (the cell entry's row 0) + lo (row 1 plus
+ * the part of the cell below p). */
+struct TfPoint {
+  float v;
+  float p;
+  int i;
+  float f;
+  vec4 node;  /* (Chat, kappa) at entry i */
+  vec4 slope; /* entry i + 1 minus entry i */
+  vec4 hi;
+  vec4 lo;
+};
+
+TfPoint tf_point(float value)
 {
   float n = params.lut_map.z;
-  vec2 coord = vec2(table_coord(value_front, n), table_coord(value_back, n));
-#ifdef VOLRAY_MANUAL_FILTER
-  vec2 p = clamp(coord * n - 0.5, vec2(0.0), vec2(n - 1.0));
-  ivec2 i0 = ivec2(floor(p));
-  ivec2 i1 = min(i0 + 1, ivec2(int(n) - 1));
-  vec2 w = p - vec2(i0);
-  vec4 top = mix(texelFetch(preint_tx, i0, 0), texelFetch(preint_tx, ivec2(i1.x, i0.y), 0), w.x);
-  vec4 bottom = mix(texelFetch(preint_tx, ivec2(i0.x, i1.y), 0), texelFetch(preint_tx, i1, 0), w.x);
-  return mix(top, bottom, w.y);
-#else
-  return texture(preint_tx, coord);
-#endif
+  TfPoint q;
+  q.v = value;
+  q.p = clamp((value - params.lut_map.x) * params.lut_map.y, 0.0, 1.0) * (n - 1.0);
+  q.i = min(int(floor(q.p)), int(n) - 2);
+  q.f = q.p - float(q.i);
+  q.node = texelFetch(preint_tx, ivec2(q.i, 2), 0);
+  q.slope = texelFetch(preint_tx, ivec2(q.i + 1, 2), 0) - q.node;
+  q.hi = texelFetch(preint_tx, ivec2(q.i, 0), 0);
+  float f = q.f, k = q.node.a, dk = q.slope.a;
+  vec3 c = q.node.rgb, dc = q.slope.rgb;
+  vec4 part = f * vec4(c * k + (c * dk + dc * k) * (0.5 * f) + dc * (dk * f * f / 3.0), k + 0.5 * dk * f);
+  q.lo = texelFetch(preint_tx, ivec2(q.i, 1), 0) + part;
+  return q;
+}
+
+/* Means of (Chat kappa, kappa) over the fractions [x0, x1] (either order) of the cell with this entry and
+ * slope: exact (products of linear functions). */
+vec4 tf_cell_means(vec4 node, vec4 slope, float x0, float x1)
+{
+  float s = x0 + x1, s2 = x0 * x0 + x0 * x1 + x1 * x1;
+  float k = node.a, dk = slope.a;
+  vec3 c = node.rgb, dc = slope.rgb;
+  return vec4(c * k + (c * dk + dc * k) * (0.5 * s) + dc * (dk * s2 / 3.0), k + 0.5 * dk * s);
+}
+
+/* A linear ramp of values between two points: rgb = the kappa-weighted mean of Chat, a = the mean of kappa
+ * (so a ramp of length l has optical depth l * a, exactly). Within a cell or across one entry in closed form;
+ * wider ramps as differences of the prefix integrals (hi and lo apart: no digits lost to the sums' size). */
+vec4 tf_ramp(TfPoint a, TfPoint b)
+{
+  bool ordered = a.p <= b.p;
+  vec4 lo_node = ordered ? a.node : b.node, lo_slope = ordered ? a.slope : b.slope;
+  vec4 hi_node = ordered ? b.node : a.node, hi_slope = ordered ? b.slope : a.slope;
+  float f_lo = ordered ? a.f : b.f, f_hi = ordered ? b.f : a.f;
+  int cells = abs(b.i - a.i);
+  vec4 mean;
+  if (cells == 0) {
+    mean = tf_cell_means(a.node, a.slope, a.f, b.f);
+  }
+  else if (cells == 1) {
+    float w_lo = 1.0 - f_lo, w_hi = f_hi;
+    mean = (w_lo * tf_cell_means(lo_node, lo_slope, f_lo, 1.0) + w_hi * tf_cell_means(hi_node, hi_slope, 0.0, f_hi))
+           / (w_lo + w_hi);
+  }
+  else {
+    mean = ((b.hi - a.hi) + (b.lo - a.lo)) / (b.p - a.p);
+  }
+  /* Values outside the LUT's range classify as its end entries (the lookup clamps): the ramp's parts out there
+   * weigh in with them (the clamped points' own entries) by their share of its length, taken in values. */
+  float lower = min(a.v, b.v), upper = max(a.v, b.v);
+  float lut_lo = params.lut_map.x, lut_hi = params.lut_map.x + 1.0 / params.lut_map.y;
+  if (lower < lut_lo || upper > lut_hi) {
+    float span = upper - lower;
+    float below = clamp((lut_lo - lower) / span, 0.0, 1.0), above = clamp((upper - lut_hi) / span, 0.0, 1.0);
+    vec4 end = hi_node + hi_slope;
+    mean = below * vec4(lo_node.rgb * lo_node.a, lo_node.a) + max(1.0 - below - above, 0.0) * mean
+           + above * vec4(end.rgb * end.a, end.a);
+  }
+  float kappa = max(mean.a, 0.0);
+  return vec4((kappa > 0.0) ? mean.rgb / kappa : lo_node.rgb, kappa);
+}
+
+/* One segment of length len from the field's values at its front (whose point the caller keeps), midpoint
+ * and back: four linear ramps through the quadratic of the three samples at the quarter points (clamped to
+ * their range, so empty space stays empty for skipping), composited front to back. Returns rgb = C / A and
+ * a = the optical depth; front becomes the back's point for the next segment. */
+vec4 preintegrated_segment(inout TfPoint front, float v_front, float v_mid, float v_back, float len)
+{
+  float low = min(min(v_front, v_mid), v_back), high = max(max(v_front, v_mid), v_back);
+  float values[4] = float[4](clamp((3.0 * v_front + 6.0 * v_mid - v_back) * 0.125, low, high), v_mid,
+                             clamp((-v_front + 6.0 * v_mid + 3.0 * v_back) * 0.125, low, high), v_back);
+  vec3 colour = vec3(0.0);
+  vec3 first = vec3(0.0);
+  float transmitted = 1.0, depth = 0.0;
+  TfPoint a = front;
+  for (int j = 0; j < 4; j++) {
+    TfPoint b = tf_point(values[j]);
+    vec4 piece = tf_ramp(a, b);
+    float tau = piece.a * (0.25 * len);
+    float opacity = segment_opacity(tau);
+    colour += (transmitted * opacity) * piece.rgb;
+    transmitted *= 1.0 - opacity;
+    depth += tau;
+    first = (j == 0) ? piece.rgb : first;
+    a = b;
+  }
+  front = a;
+  float total = segment_opacity(depth);
+  return vec4((total > 0.0) ? colour / total : first, depth);
 }

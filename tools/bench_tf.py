@@ -3,8 +3,9 @@
     .venv/bin/python tools/bench_tf.py [--runs 15]
 
 Per run: set the Window node's ``hi`` (its update callback validates the tree), evaluate the tree
-(``tf_nodes.tree_tf``), bake a 256-entry LUT, upload it, build the 256x256 pre-integration table
-(``preintegration.build_preintegration_table``) and upload it as an RGBA32F texture. GPU work
+(``tf_nodes.tree_tf``), bake the LUT at its default size (``TransferFunction.lut_size``, >= 4096 entries, as
+drawing does), upload it, build the pre-integration table of that LUT (``draw_items.preintegration_table``:
+its prefix integrals, for every step) and upload it (``textures.upload_preintegration``). GPU work
 runs inside a throw-away render engine (the only headless GPU context). Then the F12 frame
 time (64x64, ``bpy.ops.render.render``) with nothing changed and with a pending window change.
 Medians in milliseconds are printed.
@@ -36,7 +37,6 @@ def main(argv=None):
     registered_extension()
     from volray.addon.blender import objects, session
     from volray.addon.blender import tf_tree as tf_nodes
-    from volray.addon.core.preintegration import build_preintegration_table
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     folder = Path(tempfile.mkdtemp())
@@ -51,13 +51,12 @@ def main(argv=None):
     tree = obj.volray.tf_tree
     window = tree.nodes["Window"]
 
-    timings = {k: [] for k in ("property_change", "evaluate", "bake_lut_256", "upload_lut", "preint_256",
+    timings = {k: [] for k in ("property_change", "evaluate", "bake_lut", "upload_lut", "preint_table",
                                "upload_preint", "total")}
 
     def job():
-        import gpu
-
-        from volray.addon.render.textures import upload_lut
+        from volray.addon.render.draw_items import preintegration_table
+        from volray.addon.render.textures import upload_lut, upload_preintegration
 
         for run in range(args.runs):
             t0 = time.perf_counter()
@@ -65,15 +64,13 @@ def main(argv=None):
             t1 = time.perf_counter()
             tf = tf_nodes.tree_tf(tree)
             t2 = time.perf_counter()
-            lut = tf.bake(size=256, voxel_size=0.03)
+            lut = tf.bake(voxel_size=0.03)
             t3 = time.perf_counter()
             upload_lut(lut.table, lut.domain)
             t4 = time.perf_counter()
-            table = build_preintegration_table(lut.table[:, :3], lut.table[:, 3], dt=0.015, lo=lut.domain[0],
-                                               hi=lut.domain[1])
+            table = preintegration_table(lut)  # the same for every step: a step change builds nothing
             t5 = time.perf_counter()
-            rgba = np.ascontiguousarray(table.as_rgba32()).ravel()
-            gpu.types.GPUTexture((256, 256), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba))
+            upload_preintegration(table)
             t6 = time.perf_counter()
             for key, dt in zip(timings, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t6 - t0),
                                strict=True):

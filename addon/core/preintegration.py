@@ -1,34 +1,32 @@
-"""Pre-integration table: exact segment integrals for linear scalar ramps (RTVG 4.5-4.8).
+"""Pre-integration over the full LUT: prefix integrals of the TF and the segment rule the shader uses.
 
-Pure numpy, float64. The table layout is the one of docs/CONVENTIONS.md: ``N x N`` over the LUT
-positions, indexed ``[back, front]``, storing ``rgb = C / A`` and ``a = tau`` for a segment of
-length ``dt``.
+Pure numpy, float64. The table is the one of docs/CONVENTIONS.md ("Pre-integration"): for the ``N``
+entries of the LUT that plain classification samples (the same float32 values, linear between them),
+the prefix integrals over the LUT position ``p`` (in cells, ``p = t (N - 1)``)
 
-How an entry is computed
-------------------------
-The TF between LUT nodes is the linear interpolation the GPU applies, so along a segment whose
-scalar goes linearly from node ``f`` to node ``b`` (``d = |b - f|`` cells) kappa and Chat are
-piecewise linear in ``t`` with kinks exactly where the ramp crosses a node, and each crossed cell
-takes the same length ``L = dt / d``. So, for every ``d``:
+    K(i) = integral_0^i kappa(p) dp,        Q(i) = integral_0^i Chat(p) kappa(p) dp,
 
-1. each LUT cell, traversed upwards and downwards over length ``L``, is integrated exactly up to
-   quadrature error: it is cut into ``M`` sub-pieces of optical depth <= 0.5 and each sub-piece is
-   integrated with 5-point Gauss-Legendre on the smooth integrand ``Chat kappa exp(-tau(t))``
-   (``tau`` is the exact quadratic within the cell), then the sub-pieces are composited;
-2. the ``d`` consecutive cells of every window are composited front to back,
-   ``C = sum_i C_i exp(-sum_{j<i} tau_j)``, with the optical depths summed directly (not as
-   differences of prefix sums, which would lose faint windows next to dense ones).
+exact (each cell integrates a linear or a product of two linear functions). The table depends on the
+TF alone, not on the step: a step change rebuilds nothing, a TF change is one O(N) pass.
 
-The self-attenuation inside the segment is thus included exactly. The diagonal (``s_f == s_b``)
-is the closed form ``tau = kappa dt``, ``rgb = Chat``. Work is ``O(N^3 / 3)`` for step 2 plus
-``O(N^2 M)`` for step 1, all vectorised per ``d``.
+The mean of ``kappa`` and of ``Chat kappa`` over a *linear ramp* of values from ``p_a`` to ``p_b``
+follows exactly from K and Q (``ramp_means``): the same-cell and neighbouring-cell cases in closed
+form, wider ramps as prefix differences (stored as float32 hi + lo pairs so the GPU keeps ~14 digits
+of the differences). Along a ramp of length ``l`` the optical depth is ``l * mean kappa``: exact, at
+the full resolution of the LUT, with no table floor.
 
-Measured (2-core x86 CPU, numpy 2.5, N = 256, Gaussian kappa peak of width 0.02 plus a ramp, three
-varying colour channels, dt = 0.1): build 0.20 s with the largest ``kappa dt`` = 5, 0.31 s at 50 and
-0.87 s at 500 (more sub-pieces for opaque cells). Largest relative error of ``C = rgb * A`` and of
-``tau`` over 17 pairs (full range both ways, neighbours, across the peak, random) against
-brute-force quadrature of the same piecewise-linear TF (kink-aligned trapezoid, Richardson, refined
-to 1e-13): 2.6e-14. ``tests/core/test_preintegration.py`` asserts 1e-9 (colour) and 1e-12 (tau).
+A segment ``[front, back]`` (``segment_integral``) is integrated from three samples of the field,
+at its front (carried over from the previous segment), midpoint and back: the quadratic through
+them, evaluated at the quarter points and clamped to the three samples' range, cuts it into four
+linear ramps; each ramp's optical depth is exact, its colour is the kappa-weighted mean of Chat
+over it (the self-attenuation *inside* a quarter is left out), and the quarters are composited
+front to back. Error (smooth field and TF, step ``h``): the value model is second order (the
+quadratic's error is O(h^3), the clamp acts only within O(h) of an extremum along the ray), and
+leaving out the self-attenuation inside a quarter costs ``kappa^2 Chat' (h/4)^3 / 12`` per quarter,
+so the image converges at second order with about a quarter of the midpoint rule's error on smooth
+data, and the TF, however sharp, is integrated at its full resolution.
+
+Measured (2-core x86 CPU, numpy 2.5): a 16384-entry LUT builds in about 0.5 ms.
 """
 
 from __future__ import annotations
@@ -39,104 +37,69 @@ import numpy as np
 
 from .segment_optics import segment_opacity
 
-__all__ = ["PreintegrationTable", "build_preintegration_table", "preintegrated_lookup"]
+__all__ = ["KAPPA_CAP", "PreintegrationTable", "build_preintegration_table", "preintegrated_lookup",
+           "quarter_values", "segment_integral"]
 
-#: Largest optical depth of one Gauss-Legendre sub-piece; 5-point GL is exact to ~1e-15 below it.
-_MAX_SUBPIECE_DEPTH = 0.5
-#: Cap on sub-pieces per cell (reached only for kappa * dt above ~2000 per cell: fully opaque).
-_MAX_SUBPIECES = 4096
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
-#: Cells x sub-pieces handled per vectorised pass in ``_cell_pieces`` (bounds memory to ~10 MB).
-_BLOCK_ELEMENTS = 1 << 16
+#: Extinction (per world unit) above which the table stores this instead: a segment longer than
+#: 80 / 2^96 (1e-27 world units) is opaque at either value, and the float32 prefix sums and products
+#: of the shader stay finite for any LUT of at most 16384 entries.
+KAPPA_CAP = 2.0 ** 96
+#: Pieces a segment is integrated in (the quarter points of the quadratic through its 3 samples).
+PIECES = 4
 
 
 @dataclass(frozen=True)
 class PreintegrationTable:
-    """Pre-integrated segment table for one TF and one step ``dt``.
+    """The TF's prefix integrals over its LUT positions (independent of the step).
 
     Attributes
     ----------
-    rgb : ndarray, shape (N, N, 3)
-        ``C / A`` per ``[back, front]`` pair (``Chat(s_f)`` where ``A == 0``).
-    tau : ndarray, shape (N, N)
-        Optical depth of a full segment of length ``dt``.
-    dt : float
-        Segment length (world units) the table was built for.
+    rgb : ndarray, shape (N, 3)
+        ``Chat`` at the LUT entries (the float32 LUT values, in float64).
+    kappa : ndarray, shape (N,)
+        Extinction per world unit at the LUT entries (capped at ``KAPPA_CAP``).
+    prefix_kappa : ndarray, shape (N,)
+        ``K(i)``: integral of kappa over LUT positions ``[0, i]`` (cells of width 1).
+    prefix_emission : ndarray, shape (N, 3)
+        ``Q(i)``: integral of ``Chat kappa`` over ``[0, i]``.
     lo, hi : float
-        Data values of the first and last LUT position.
+        Data values of the first and last LUT entry.
     """
 
     rgb: np.ndarray
-    tau: np.ndarray
-    dt: float
+    kappa: np.ndarray
+    prefix_kappa: np.ndarray
+    prefix_emission: np.ndarray
     lo: float = 0.0
     hi: float = 1.0
 
     @property
     def size(self) -> int:
-        return self.tau.shape[0]
+        return self.kappa.shape[0]
 
     def as_rgba32(self) -> np.ndarray:
-        """The GPU texture: ``(N, N, 4)`` float32, rows = back value, ``a = tau``."""
-        return np.concatenate([self.rgb, self.tau[..., None]], axis=-1).astype(np.float32)
+        """The GPU texture, ``(3, N, 4)`` float32 (row, entry, channel): row 0 the prefix sums rounded to
+        float32 (``rgb = Q``, ``a = K``), row 1 what that rounding left (``Q - row 0``, ``K - row 0``), row 2
+        the entries (``rgb = Chat``, ``a = kappa``)."""
+        prefix = np.concatenate([self.prefix_emission, self.prefix_kappa[:, None]], axis=1)
+        high = prefix.astype(np.float32)
+        low = (prefix - high.astype(np.float64)).astype(np.float32)
+        node = np.concatenate([self.rgb, self.kappa[:, None]], axis=1).astype(np.float32)
+        return np.ascontiguousarray(np.stack([high, low, node]))
 
 
-def _cell_pieces(k_a, k_b, c_a, c_b, length):
-    """Associated colour and optical depth of each LUT cell traversed over ``length``.
-
-    ``k_a, c_a`` are kappa and Chat where the ramp enters the cell, ``k_b, c_b`` where it leaves
-    (shapes ``(P,)`` and ``(P, 3)``). Returns ``(C (P, 3), tau (P,))``.
-    """
-    tau_piece = 0.5 * length * (k_a + k_b)
-    m = int(np.clip(np.ceil(tau_piece.max() / _MAX_SUBPIECE_DEPTH), 1, _MAX_SUBPIECES))
-    h = length / m
-    dk = (k_b - k_a) / length  # d kappa / d t, constant within the cell
-    dc = (c_b - c_a) / length
-    x = 0.5 * h * (_GL_NODES + 1.0)  # (G,) local offsets within a sub-piece
-    w = 0.5 * h * _GL_WEIGHTS
-    colour = np.zeros_like(c_a)
-    depth_so_far = np.zeros_like(k_a)
-    block = max(1, _BLOCK_ELEMENTS // k_a.shape[0])  # sub-pieces per pass, to bound memory
-    for j0 in range(0, m, block):
-        starts = np.arange(j0, min(j0 + block, m)) * h  # (B,)
-        k_start = k_a[:, None] + dk[:, None] * starts  # (P, B)
-        t_abs = starts[:, None] + x  # (B, G) offset from the cell entry
-        kappa = k_a[:, None, None] + dk[:, None, None] * t_abs  # (P, B, G)
-        tau_local = k_start[..., None] * x + 0.5 * dk[:, None, None] * x * x
-        chat = c_a[:, None, None, :] + dc[:, None, None, :] * t_abs[None, :, :, None]  # (P, B, G, 3)
-        sub_c = np.einsum("pbgc,g->pbc", chat * (kappa * np.exp(-tau_local))[..., None], w)
-        sub_tau = h * (k_start + 0.5 * dk[:, None] * h)
-        before = depth_so_far[:, None] + np.cumsum(sub_tau, axis=1) - sub_tau
-        colour += np.einsum("pbc,pb->pc", sub_c, np.exp(-before))
-        depth_so_far += sub_tau.sum(axis=1)
-    return colour, tau_piece
-
-
-def _windows(colour, tau, d):
-    """Front-to-back composite of every run of ``d`` consecutive pieces: ``(C (P-d+1, 3), tau)``."""
-    index = np.arange(colour.shape[0] - d + 1)[:, None] + np.arange(d)
-    t = tau[index]  # (W, d)
-    before = np.cumsum(t, axis=1) - t
-    c = np.einsum("wdc,wd->wc", colour[index], np.exp(-before))
-    return c, t.sum(axis=1)
-
-
-def build_preintegration_table(rgb, kappa, dt, lo=0.0, hi=1.0, size=None) -> PreintegrationTable:
-    """Pre-integrated ``[back, front]`` table of a TF sampled at its N LUT positions.
+def build_preintegration_table(rgb, kappa, lo=0.0, hi=1.0) -> PreintegrationTable:
+    """Prefix integrals of a LUT: ``Chat`` and ``kappa`` at ``lo + i / (N - 1) * (hi - lo)``.
 
     Parameters
     ----------
     rgb : array_like, shape (N, 3)
-        ``Chat`` at the values ``lo + i / (N - 1) * (hi - lo)``.
+        ``Chat`` at the LUT entries (pass the LUT's float32 values: the table then integrates
+        exactly the TF plain classification samples).
     kappa : array_like, shape (N,)
-        Extinction per world unit at the same values (non-negative, finite).
-    dt : float
-        Segment length in world units.
+        Extinction per world unit at the same entries (non-negative, finite).
     lo, hi : float
         Value range of the LUT (stored for the lookup).
-    size : int, optional
-        Table size if it should differ from N; the TF is then resampled piecewise linearly onto
-        ``size`` positions first (the table represents that resampled TF).
 
     Returns
     -------
@@ -144,91 +107,210 @@ def build_preintegration_table(rgb, kappa, dt, lo=0.0, hi=1.0, size=None) -> Pre
 
     Examples
     --------
-    A constant TF gives the uniform-medium closed form everywhere:
+    A constant TF has a constant mean over every ramp, and a linear one the mean of its ends:
 
-    >>> t = build_preintegration_table(np.full((4, 3), 0.5), np.full(4, 2.0), dt=0.25)
-    >>> bool(np.allclose(t.tau, 0.5)), bool(np.allclose(t.rgb, 0.5))
-    (True, True)
+    >>> t = build_preintegration_table(np.full((5, 3), 0.5), np.full(5, 2.0))
+    >>> rgb, kappa = preintegrated_lookup(t, [0.1, 0.0], [0.8, 1.0])
+    >>> kappa.tolist(), rgb[:, 0].tolist()
+    ([2.0, 2.0], [0.5, 0.5])
+    >>> t = build_preintegration_table(np.ones((3, 3)), np.array([0.0, 1.0, 2.0]), lo=0.0, hi=2.0)
+    >>> preintegrated_lookup(t, [0.0, 0.5], [2.0, 0.5])[1].tolist()
+    [1.0, 0.5]
     """
     rgb = np.asarray(rgb, dtype=np.float64)
     kappa = np.asarray(kappa, dtype=np.float64)
-    n = kappa.shape[0]
+    n = kappa.shape[0] if kappa.ndim == 1 else 0
     if rgb.shape != (n, 3) or n < 2:
         raise ValueError(f"need rgb (N, 3) and kappa (N,) with N >= 2, got {rgb.shape} and {kappa.shape}")
     if not (np.all(np.isfinite(kappa)) and np.all(kappa >= 0) and np.all(np.isfinite(rgb))):
         raise ValueError("kappa must be finite and non-negative and rgb finite")
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a positive finite length, got {dt}")
-    if size is not None and size != n:
-        old = np.linspace(0.0, 1.0, n)
-        new = np.linspace(0.0, 1.0, size)
-        rgb = np.stack([np.interp(new, old, rgb[:, c]) for c in range(3)], axis=-1)
-        kappa = np.interp(new, old, kappa)
-        n = size
+    if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+        raise ValueError(f"need finite lo < hi, got {lo}, {hi}")
+    kappa = np.minimum(kappa, KAPPA_CAP)
+    dk = np.diff(kappa)
+    dc = np.diff(rgb, axis=0)
+    cell_kappa = kappa[:-1] + 0.5 * dk
+    cell_emission = (rgb[:-1] * kappa[:-1, None] + 0.5 * (rgb[:-1] * dk[:, None] + dc * kappa[:-1, None])
+                     + dc * dk[:, None] / 3.0)
+    prefix_kappa = np.concatenate([[0.0], np.cumsum(cell_kappa)])
+    prefix_emission = np.concatenate([np.zeros((1, 3)), np.cumsum(cell_emission, axis=0)])
+    return PreintegrationTable(rgb=rgb, kappa=kappa, prefix_kappa=prefix_kappa, prefix_emission=prefix_emission,
+                               lo=float(lo), hi=float(hi))
 
-    colour = np.empty((n, n, 3))
-    tau = np.empty((n, n))
-    diag = np.arange(n)
-    tau[diag, diag] = kappa * dt
-    colour[diag, diag] = rgb * segment_opacity(kappa * dt)[:, None]
-    for d in range(1, n):
-        length = dt / d
-        up_c, up_tau = _cell_pieces(kappa[:-1], kappa[1:], rgb[:-1], rgb[1:], length)
-        down_c, down_tau = _cell_pieces(kappa[1:], kappa[:-1], rgb[1:], rgb[:-1], length)
-        front = np.arange(n - d)
-        c, t = _windows(up_c, up_tau, d)  # ramp from front f up to back f + d
-        colour[front + d, front], tau[front + d, front] = c, t
-        c, t = _windows(down_c[::-1], down_tau[::-1], d)  # window g starts at front n - 1 - g
-        colour[n - 1 - d - front, n - 1 - front], tau[n - 1 - d - front, n - 1 - front] = c, t
 
-    opacity = segment_opacity(tau)
-    front_rgb = np.broadcast_to(rgb[None, :, :], colour.shape)
+@dataclass
+class _Point:
+    """A value ``v``'s place in the table, as the shader's ``TfPoint``: position ``p`` (clamped to the LUT), cell,
+    entry and slope of its cell, and the prefix integrals up to ``p`` (K, Q at the cell's entry plus the part of
+    the cell below ``p``)."""
+
+    v: np.ndarray
+    p: np.ndarray
+    i: np.ndarray
+    f: np.ndarray
+    k: np.ndarray
+    dk: np.ndarray
+    c: np.ndarray
+    dc: np.ndarray
+    prefix_k: np.ndarray
+    prefix_q: np.ndarray
+
+
+def _point(table: PreintegrationTable, values) -> _Point:
+    n = table.size
+    v = np.asarray(values, dtype=np.float64)
+    p = np.clip((v - table.lo) / (table.hi - table.lo), 0.0, 1.0) * (n - 1)
+    i = np.minimum(np.floor(p).astype(np.intp), n - 2)
+    f = p - i
+    k, dk = table.kappa[i], table.kappa[i + 1] - table.kappa[i]
+    c, dc = table.rgb[i], table.rgb[i + 1] - table.rgb[i]
+    fc = f[..., None]
+    part_k = f * (k + 0.5 * dk * f)
+    part_q = fc * (c * k[..., None] + (c * dk[..., None] + dc * k[..., None]) * (0.5 * fc)
+                   + dc * (dk * f * f / 3.0)[..., None])
+    return _Point(v, p, i, f, k, dk, c, dc, table.prefix_kappa[i] + part_k, table.prefix_emission[i] + part_q)
+
+
+def _cell_means(pt: _Point, x0, x1):
+    """Means of ``kappa`` and ``Chat kappa`` over ``[x0, x1]`` (fractions of ``pt``'s cell)."""
+    s = x0 + x1
+    s2 = x0 * x0 + x0 * x1 + x1 * x1
+    mean_k = pt.k + 0.5 * pt.dk * s
+    mean_q = (pt.c * pt.k[..., None] + (pt.c * pt.dk[..., None] + pt.dc * pt.k[..., None]) * (0.5 * s)[..., None]
+              + pt.dc * (pt.dk * s2 / 3.0)[..., None])
+    return mean_k, mean_q
+
+
+def _pick(mask, a, b):
+    return np.where(mask[..., None] if np.ndim(a) > np.ndim(mask) else mask, a, b)
+
+
+def _ramp(a: _Point, b: _Point, lut_lo: float, lut_hi: float):
+    """``(Chat, kappa)`` means over the linear ramp between two points, like the shader's ``tf_ramp``."""
+    swap = b.p < a.p
+    lo = _Point(*(_pick(swap, getattr(b, f), getattr(a, f)) for f in _Point.__dataclass_fields__))
+    hi = _Point(*(_pick(swap, getattr(a, f), getattr(b, f)) for f in _Point.__dataclass_fields__))
+    same_k, same_q = _cell_means(lo, lo.f, hi.f)
+    w_lo, w_hi = 1.0 - lo.f, hi.f
+    lo_k, lo_q = _cell_means(lo, lo.f, np.ones_like(lo.f))
+    hi_k, hi_q = _cell_means(hi, np.zeros_like(hi.f), hi.f)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(opacity[..., None] > 0, colour / opacity[..., None], front_rgb)
-    return PreintegrationTable(rgb=ratio, tau=tau, dt=float(dt), lo=float(lo), hi=float(hi))
+        span = np.where(w_lo + w_hi > 0, w_lo + w_hi, 1.0)
+        next_k = (w_lo * lo_k + w_hi * hi_k) / span
+        next_q = (w_lo[..., None] * lo_q + w_hi[..., None] * hi_q) / span[..., None]
+        width = np.where(hi.p - lo.p > 0, hi.p - lo.p, 1.0)
+        far_k = (hi.prefix_k - lo.prefix_k) / width
+        far_q = (hi.prefix_q - lo.prefix_q) / width[..., None]
+    same, adjacent = hi.i == lo.i, hi.i == lo.i + 1
+    mean_k = np.where(same, same_k, np.where(adjacent, next_k, far_k))
+    mean_q = _pick(same, same_q, _pick(adjacent, next_q, far_q))
+    # Values outside [lo, hi] classify as the end entries (the LUT is clamped): the ramp's parts out there weigh
+    # in with those (the clamped points' own entries), by their share of its length, taken in values.
+    lower, upper = np.minimum(a.v, b.v), np.maximum(a.v, b.v)
+    outside = (lower < lut_lo) | (upper > lut_hi)
+    if np.any(outside):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            span = np.where(outside, upper - lower, 1.0)
+            below = np.clip((lut_lo - lower) / span, 0.0, 1.0)
+            above = np.clip((upper - lut_hi) / span, 0.0, 1.0)
+        inside = np.maximum(1.0 - below - above, 0.0)
+        end_k = hi.k + hi.dk
+        end_q = (hi.c + hi.dc) * end_k[..., None]
+        mean_k = np.where(outside, below * lo.k + inside * mean_k + above * end_k, mean_k)
+        mean_q = _pick(outside, below[..., None] * lo.c * lo.k[..., None] + inside[..., None] * mean_q
+                       + above[..., None] * end_q, mean_q)
+    positive = mean_k > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        chat = _pick(positive, mean_q / np.where(positive, mean_k, 1.0)[..., None], lo.c)
+    return chat, np.maximum(mean_k, 0.0)
 
 
-def _texel_position(values, lo, hi, n):
-    t = np.clip((np.asarray(values, dtype=np.float64) - lo) / (hi - lo), 0.0, 1.0)
-    p = t * (n - 1)  # GPU coordinate (t (N-1) + 0.5) / N minus the half-texel centre offset
-    i0 = np.minimum(np.floor(p).astype(np.intp), n - 2)
-    return i0, p - i0
+def preintegrated_lookup(table: PreintegrationTable, s_a, s_b):
+    """Mean colour and extinction of the TF over a linear ramp of values from ``s_a`` to ``s_b``.
 
-
-def preintegrated_lookup(table: PreintegrationTable, s_f, s_b):
-    """Bilinear lookup of ``(rgb, tau)`` for segments with front value ``s_f`` and back value ``s_b``.
-
-    Identical to a GPU ``GL_LINEAR`` fetch of the table texture at texel-centred coordinates
-    ``((t (N-1) + 0.5) / N)`` with ``t = clamp((v - lo) / (hi - lo), 0, 1)`` (in float64, without
-    the GPU's reduced filtering-weight precision).
+    ``kappa`` is the mean of the LUT's extinction over the ramp, so a ramp of length ``l`` has the
+    exact optical depth ``l * kappa``; ``rgb`` is the kappa-weighted mean of Chat over it (``Chat`` at
+    the lower end where kappa is 0 throughout). Values are clamped to ``[lo, hi]`` like the LUT's.
 
     Parameters
     ----------
     table : PreintegrationTable
-    s_f, s_b : array_like
-        Data values at the segment's front and back ends (same shape).
+    s_a, s_b : array_like
+        Data values at the ramp's ends (same shape; either order).
 
     Returns
     -------
     rgb : ndarray, shape (..., 3)
-    tau : ndarray, shape (...)
-        Optical depth of a full ``dt`` segment; scale by ``l / dt`` for a segment of length ``l``.
+    kappa : ndarray, shape (...)
 
     Examples
     --------
-    >>> t = build_preintegration_table(np.eye(3)[[0, 1]], np.array([1.0, 3.0]), dt=1.0)
-    >>> rgb, tau = preintegrated_lookup(t, [0.0, 1.0, 0.5], [0.0, 1.0, 0.5])
-    >>> tau.tolist()
-    [1.0, 3.0, 2.0]
+    >>> t = build_preintegration_table(np.eye(3)[[0, 1]], np.array([1.0, 3.0]))
+    >>> rgb, kappa = preintegrated_lookup(t, [0.0, 1.0, 0.0], [0.0, 1.0, 1.0])
+    >>> kappa.tolist(), rgb[2].round(6).tolist()  # kappa-weighted: red (1 - x)(1 + 2x), green x(1 + 2x)
+    ([1.0, 3.0, 2.0], [0.416667, 0.583333, 0.0])
     """
-    n = table.size
-    f0, wf = _texel_position(s_f, table.lo, table.hi, n)
-    b0, wb = _texel_position(s_b, table.lo, table.hi, n)
+    return _ramp(_point(table, s_a), _point(table, s_b), table.lo, table.hi)
 
-    def bilinear(grid):
-        wf_, wb_ = (wf, wb) if grid.ndim == 2 else (wf[..., None], wb[..., None])
-        top = grid[b0, f0] * (1 - wf_) + grid[b0, f0 + 1] * wf_
-        bottom = grid[b0 + 1, f0] * (1 - wf_) + grid[b0 + 1, f0 + 1] * wf_
-        return top * (1 - wb_) + bottom * wb_
 
-    return bilinear(table.rgb), bilinear(table.tau)
+def quarter_values(front, middle, back):
+    """The 5 values a segment's four pieces run between: the quadratic through the front, midpoint and back
+    samples at ``0, 1/4, 1/2, 3/4, 1`` of the segment, clamped to the three samples' range (so a segment in
+    empty space stays in the range the skipping grid saw).
+
+    >>> [float(v) for v in quarter_values(0.0, 0.25, 1.0)]  # 4 u^2: 0, 1/16, 1/4, 9/16, 1
+    [0.0, 0.0625, 0.25, 0.5625, 1.0]
+    >>> [float(v) for v in quarter_values(0.0, 1.0, 1.0)]  # the quadratic peaks between samples: clamped
+    [0.0, 0.625, 1.0, 1.0, 1.0]
+    """
+    f, m, b = (np.asarray(x, dtype=np.float64) for x in (front, middle, back))
+    low = np.minimum(np.minimum(f, m), b)
+    high = np.maximum(np.maximum(f, m), b)
+    q1 = np.clip((3.0 * f + 6.0 * m - b) / 8.0, low, high)
+    q3 = np.clip((-f + 6.0 * m + 3.0 * b) / 8.0, low, high)
+    return f, q1, m, q3, b
+
+
+def segment_integral(table: PreintegrationTable, front, middle, back, length):
+    """Pre-integrated segments, as the shader computes them: ``(rgb, tau)`` with ``C = rgb * A(tau)``.
+
+    Parameters
+    ----------
+    table : PreintegrationTable
+    front, middle, back : array_like
+        Field values at each segment's front, midpoint and back (same shape).
+    length : array_like
+        Segment lengths (world units).
+
+    Returns
+    -------
+    rgb : ndarray, shape (..., 3)
+        The segment's associated colour per unit opacity, ``C / A``.
+    tau : ndarray
+        Its optical depth; ``A = segment_opacity(tau)``.
+
+    Examples
+    --------
+    A uniform medium is the closed form at any length:
+
+    >>> t = build_preintegration_table(np.full((4, 3), 0.5), np.full(4, 2.0))
+    >>> rgb, tau = segment_integral(t, 0.2, 0.5, 0.9, 0.25)
+    >>> float(tau), rgb.round(12).tolist()
+    (0.5, [0.5, 0.5, 0.5])
+    """
+    nodes = [_point(table, v) for v in quarter_values(front, middle, back)]
+    quarter = np.asarray(length, dtype=np.float64) / PIECES
+    colour, transmitted, depth = 0.0, 1.0, 0.0
+    first = None
+    for a, b in zip(nodes[:-1], nodes[1:]):
+        chat, kappa = _ramp(a, b, table.lo, table.hi)
+        first = chat if first is None else first
+        tau = kappa * quarter
+        opacity = segment_opacity(tau)
+        colour = colour + (transmitted * opacity)[..., None] * chat
+        transmitted = transmitted * (1.0 - opacity)
+        depth = depth + tau
+    total = segment_opacity(depth)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rgb = _pick(total > 0, colour / np.where(total > 0, total, 1.0)[..., None], first)
+    return rgb, depth

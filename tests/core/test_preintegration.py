@@ -1,15 +1,22 @@
-"""Pre-integration table against closed forms and brute-force quadrature (addon/preintegration.py)."""
+"""Pre-integration over the full LUT (addon/core/preintegration.py) against brute-force quadrature."""
 
 import doctest
+import time
 
 import numpy as np
 import pytest
 
 from volray.addon.core import preintegration
-from volray.addon.core.preintegration import build_preintegration_table, preintegrated_lookup
+from volray.addon.core.preintegration import (
+    KAPPA_CAP,
+    build_preintegration_table,
+    preintegrated_lookup,
+    quarter_values,
+    segment_integral,
+)
+from volray.addon.core.segment_optics import segment_opacity
 
 N = 64
-NODES = np.linspace(0.0, 1.0, N)
 
 
 def _sharp_tf(n=N, peak=50.0):
@@ -19,132 +26,204 @@ def _sharp_tf(n=N, peak=50.0):
     return rgb, kappa
 
 
-def _brute_force(rgb, kappa, f, b, dt):
-    """Segment integral by trapezoid on a grid aligned with the TF kinks, Richardson-extrapolated,
-    refined until the extrapolated result changes by < 1e-13: an independent method."""
-    n = len(kappa)
-    v = np.linspace(0.0, 1.0, n)
-    d = max(abs(b - f), 1)
+def _tf_at(rgb, kappa, lo, hi, s):
+    """The LUT as plain classification reads it: linear between entries, clamped to [lo, hi]."""
+    nodes = np.linspace(lo, hi, len(kappa))
+    s = np.clip(s, lo, hi)
+    return np.stack([np.interp(s, nodes, rgb[:, c]) for c in range(3)], axis=-1), np.interp(s, nodes, kappa)
 
-    def trapezoid(per_cell):
-        s = v[f] + (v[b] - v[f]) * np.linspace(0.0, 1.0, d * per_cell + 1)
-        k = np.interp(s, v, kappa)
-        c = np.stack([np.interp(s, v, rgb[:, i]) for i in range(3)], axis=-1)
-        h = dt / (d * per_cell)
-        depth = np.concatenate([[0.0], np.cumsum(0.5 * h * (k[1:] + k[:-1]))])
-        g = c * (k * np.exp(-depth))[:, None]
-        return (0.5 * h * (g[1:] + g[:-1])).sum(axis=0), depth[-1]
 
-    per_cell, previous = 64, None
-    while True:
-        (c1, t1), (c2, t2) = trapezoid(per_cell), trapezoid(2 * per_cell)
-        result = (c2 + (c2 - c1) / 3.0, t2 + (t2 - t1) / 3.0)
-        if previous is not None and np.abs(result[0] - previous[0]).max() < 1e-13:
-            return result
-        previous, per_cell = result, 2 * per_cell
+def _ramp_brute_force(rgb, kappa, lo, hi, s_a, s_b):
+    """Means of kappa and Chat kappa over the values from s_a to s_b, summed interval by interval on a grid
+    that includes every entry crossed: kappa is linear on each interval (trapezoid: exact) and Chat kappa
+    quadratic (Simpson: exact). Independent of the prefix sums."""
+    if s_a == s_b:
+        c, k = _tf_at(rgb, kappa, lo, hi, np.array([s_a]))
+        return c[0], k[0]
+    a, b = min(s_a, s_b), max(s_a, s_b)
+    nodes = np.linspace(lo, hi, len(kappa))
+    s = np.unique(np.concatenate([np.linspace(a, b, 257), nodes[(nodes > a) & (nodes < b)], [lo, hi]]))
+    s = s[(s >= a) & (s <= b)]
+    c, k = _tf_at(rgb, kappa, lo, hi, s)
+    cm, km = _tf_at(rgb, kappa, lo, hi, 0.5 * (s[1:] + s[:-1]))
+    h = np.diff(s)
+    k_int = (h * 0.5 * (k[1:] + k[:-1])).sum()
+    q_int = (h[:, None] / 6.0 * (c[1:] * k[1:, None] + 4.0 * cm * km[:, None] + c[:-1] * k[:-1, None])).sum(axis=0)
+    return q_int / k_int, k_int / (b - a)
 
 
 def test_doctests():
     assert doctest.testmod(preintegration).failed == 0
 
 
-def test_diagonal_is_the_exact_closed_form():
+def test_constant_tf_is_exact_for_every_ramp_and_segment():
+    table = build_preintegration_table(np.tile([0.1, 0.2, 0.3], (9, 1)), np.full(9, 7.0), lo=-1.0, hi=3.0)
+    s_a = np.array([-5.0, 0.0, 0.01, 0.49, 0.49, 2.0, 3.0, 1.3])
+    s_b = np.array([9.0, 0.0, 0.02, 0.51, 0.61, -1.0, 2.999, 1.3])  # far, equal, same cell, adjacent, reversed
+    rgb, kappa = preintegrated_lookup(table, s_a, s_b)
+    np.testing.assert_allclose(kappa, 7.0, rtol=1e-14)
+    np.testing.assert_allclose(rgb, np.broadcast_to([0.1, 0.2, 0.3], rgb.shape), rtol=1e-13)
+    rgb, tau = segment_integral(table, s_a, 0.5 * (s_a + s_b) + 0.3, s_b, np.full(s_a.shape, 0.3))
+    np.testing.assert_allclose(tau, 2.1, rtol=1e-14)
+    np.testing.assert_allclose(rgb, np.broadcast_to([0.1, 0.2, 0.3], rgb.shape), rtol=1e-12)
+
+
+@pytest.mark.parametrize("lo, hi", [(0.0, 1.0), (-100.0, 1100.0)])
+def test_ramp_means_match_brute_force_quadrature(lo, hi):
     rgb, kappa = _sharp_tf()
-    table = build_preintegration_table(rgb, kappa, dt=0.05)
-    i = np.arange(N)
-    assert np.array_equal(table.tau[i, i], kappa * 0.05)
-    np.testing.assert_allclose(table.rgb[i, i], rgb, rtol=1e-14, atol=1e-15)
-
-
-def test_constant_tf_is_uniform_medium_everywhere():
-    table = build_preintegration_table(np.tile([0.1, 0.2, 0.3], (8, 1)), np.full(8, 7.0), dt=0.3)
-    np.testing.assert_allclose(table.tau, 2.1, rtol=1e-14)
-    np.testing.assert_allclose(table.rgb, np.broadcast_to([0.1, 0.2, 0.3], (8, 8, 3)), rtol=1e-12)
-
-
-@pytest.mark.parametrize("dt", [0.02, 0.5])
-def test_table_matches_brute_force_quadrature(dt):
-    rgb, kappa = _sharp_tf()
-    table = build_preintegration_table(rgb, kappa, dt=dt)
+    table = build_preintegration_table(rgb, kappa, lo=lo, hi=hi)
+    h = (hi - lo) / (N - 1)
     rng = np.random.default_rng(5)
-    pairs = [(0, N - 1), (N - 1, 0), (31, 32), (32, 31), (28, 36), (36, 28), (3, 4)]
-    pairs += [tuple(int(x) for x in rng.integers(0, N, 2)) for _ in range(6)]
-    for f, b in pairs:
-        colour, tau = _brute_force(rgb, kappa, f, b, dt)
-        assert table.tau[b, f] == pytest.approx(tau, rel=1e-12)
-        c_table = table.rgb[b, f] * -np.expm1(-table.tau[b, f])
-        np.testing.assert_allclose(c_table, colour, rtol=1e-9, atol=1e-14 * np.abs(colour).max())
+    pairs = [(lo, hi), (hi, lo), (lo + 31.2 * h, lo + 31.7 * h), (lo + 31.9 * h, lo + 32.1 * h),
+             (lo + 32.1 * h, lo + 31.9 * h), (lo + 28.5 * h, lo + 36.25 * h), (lo - h, lo + 3.5 * h),
+             (hi + 5 * h, lo + 40.5 * h), (lo + 10 * h, lo + 12 * h)]
+    pairs += [tuple(lo + (hi - lo) * rng.uniform(-0.05, 1.05, 2)) for _ in range(8)]
+    for s_a, s_b in pairs:
+        want_rgb, want_kappa = _ramp_brute_force(rgb, kappa, lo, hi, s_a, s_b)
+        got_rgb, got_kappa = preintegrated_lookup(table, s_a, s_b)
+        assert got_kappa == pytest.approx(want_kappa, rel=1e-10), (s_a, s_b)
+        np.testing.assert_allclose(got_rgb, want_rgb, rtol=1e-8, atol=1e-12)
 
 
-def test_self_attenuation_is_included():
-    # Red emitter in front, strongly absorbing blue emitter behind: without the attenuation inside the
-    # segment the blue share would be larger than the front-weighted exact result.
+def test_ramp_parts_outside_the_lut_weigh_in_with_the_end_entries():
+    # The lookup clamps, so a ramp from air far below the window into it spends most of its length at entry 0.
+    rgb, kappa = _sharp_tf()
+    table = build_preintegration_table(rgb, kappa, lo=-100.0, hi=1100.0)
+    for s_a, s_b in ((-1000.0, 40.0), (5000.0, 200.0), (-1e6, 1e6)):
+        want_rgb, want_kappa = _ramp_brute_force(rgb, kappa, -100.0, 1100.0, s_a, s_b)
+        got_rgb, got_kappa = preintegrated_lookup(table, s_a, s_b)
+        assert got_kappa == pytest.approx(want_kappa, rel=1e-10), (s_a, s_b)
+        np.testing.assert_allclose(got_rgb, want_rgb, rtol=1e-8, atol=1e-12)
+    # A zero-width window is a step between the end entries: the ramp's shares on either side.
+    step = build_preintegration_table(np.eye(3)[[0, 1, 2]], np.array([1.0, 5.0, 3.0]), lo=0.5, hi=0.5 + 1e-12)
+    rgb, got = preintegrated_lookup(step, 0.0, 2.0)
+    assert got == pytest.approx(0.25 * 1.0 + 0.75 * 3.0, rel=1e-9)
+    np.testing.assert_allclose(rgb, [0.25 / 2.5, 0.0, 2.25 / 2.5], atol=1e-9)
+
+
+def test_the_table_integrates_the_luts_float32_values_at_full_resolution():
+    # 16384 entries, the largest LUT: the table holds every one of them (no resampling, no floor).
+    n = 16384
+    v = np.linspace(0.0, 1.0, n)
+    kappa = (5.0 + 4.0 * np.sin(np.pi * v * 3000.0)).astype(np.float32)  # a period every ~5 entries
+    rgb = np.stack([v, v, v], axis=-1).astype(np.float32)
+    table = build_preintegration_table(rgb, kappa)
+    assert table.size == n
+    np.testing.assert_array_equal(table.kappa, kappa.astype(np.float64))
+    i = 1234
+    s_a, s_b = v[i] + 0.25 / (n - 1), v[i + 1] + 0.5 / (n - 1)
+    _, got = preintegrated_lookup(table, s_a, s_b)
+    k0, k1, k2 = kappa[i:i + 3].astype(np.float64)
+    exact = (0.75 * (k0 + 0.625 * (k1 - k0)) + 0.5 * (k1 + 0.25 * (k2 - k1))) / 1.25
+    assert got == pytest.approx(exact, rel=1e-12)
+
+
+def test_texture_rows_keep_prefix_differences_of_faint_ramps_beside_dense_ones():
+    # Dense entries below, faint ones above: the prefix sums are large where the faint ramp lies. Rounded to
+    # float32 alone, their difference would be noise; the remainder row restores it (the shader's far case).
+    n = 4096
+    kappa = np.where(np.arange(n) < n // 2, 1e4, 1e-3)
+    rgb = np.tile([0.2, 0.5, 0.9], (n, 1))
+    table = build_preintegration_table(rgb, kappa)
+    rows = table.as_rgba32()
+    assert rows.shape == (3, n, 4) and rows.dtype == np.float32
+    np.testing.assert_allclose(rows[2], np.concatenate([rgb, kappa[:, None]], axis=1).astype(np.float32))
+    i_a, i_b = 3000, 3007  # a ramp over 7 faint cells
+    hi, lo = rows[0].astype(np.float32), rows[1].astype(np.float32)
+    with np.errstate(over="ignore"):
+        diff = (hi[i_b] - hi[i_a]) + (lo[i_b] - lo[i_a])  # float32, as the GPU computes it
+    np.testing.assert_allclose(diff[3] / 7.0, 1e-3, rtol=1e-5)
+    np.testing.assert_allclose(diff[:3] / diff[3], [0.2, 0.5, 0.9], rtol=1e-5)
+    assert abs((hi[i_b, 3] - hi[i_a, 3]) / 7.0 - 1e-3) > 1e-4  # without the remainder row: off by > 10 %
+
+
+def test_quarter_values_follow_the_quadratic_and_stay_in_the_samples_range():
+    f, m, b = np.array([0.0, 1.0, 0.2, 0.3]), np.array([0.5, 0.25, 0.9, 0.3]), np.array([1.0, 0.0, 1.0, 0.3])
+    q = np.stack(quarter_values(f, m, b))
+    np.testing.assert_allclose(q[:, 0], [0.0, 0.25, 0.5, 0.75, 1.0])  # linear data: exact
+    np.testing.assert_allclose(q[:, 1], [1.0, 0.5625, 0.25, 0.0625, 0.0])  # (1 - u)^2: exact
+    assert np.all(q >= np.minimum(np.minimum(f, m), b)) and np.all(q <= np.maximum(np.maximum(f, m), b))
+    assert q[3, 2] == 1.0  # overshoot of 0.2 -> 0.9 -> 1.0 clamped
+    np.testing.assert_array_equal(q[:, 3], 0.3)
+
+
+def _path_brute_force(rgb, kappa, values, length, m=4096):
+    """Emission-absorption along the piecewise-linear value path through ``values`` (equal pieces), with the
+    attenuation inside each piece: fine midpoint quadrature."""
+    pieces = len(values) - 1
+    u = (np.arange(m * pieces) + 0.5) / m
+    s = np.interp(u, np.arange(pieces + 1), values)
+    c, k = _tf_at(rgb, kappa, 0.0, 1.0, s)
+    dt = length / (m * pieces)
+    tau = np.cumsum(k * dt)
+    colour = (c * (k * dt * np.exp(-(tau - 0.5 * k * dt)))[:, None]).sum(axis=0)
+    return colour, tau[-1]
+
+
+def test_segment_optical_depth_is_exact_and_emission_error_third_order():
+    rgb, kappa = _sharp_tf()
+    table = build_preintegration_table(rgb, kappa)
+    errors = []
+    for length in (0.02, 0.01, 0.005):  # the field s(t) = 0.49 + t + 3 t^2 in the peak: the quadratic is exact
+        f, m, b = (0.49 + t + 3.0 * t * t for t in (0.0, 0.5 * length, length))
+        got_rgb, got_tau = segment_integral(table, f, m, b, length)
+        path = np.stack(quarter_values(f, m, b))
+        want_tau = length / 4 * sum(preintegrated_lookup(table, path[j], path[j + 1])[1] for j in range(4))
+        assert got_tau == pytest.approx(want_tau, rel=1e-14)
+        colour, tau = _path_brute_force(rgb, kappa, path, length)
+        assert got_tau == pytest.approx(tau, rel=1e-6)
+        errors.append(np.abs(got_rgb * segment_opacity(got_tau) - colour).max())
+    # Leaving out the attenuation inside a quarter: error ~ length^3 per segment.
+    assert errors[0] / errors[1] > 5.5 and errors[1] / errors[2] > 5.5, errors
+
+
+def test_segment_composites_its_quarters_front_to_back():
+    # Red in front, dense blue behind: the front colour dominates, as in the exact integral.
     rgb = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    table = build_preintegration_table(rgb, np.array([1.0, 30.0]), dt=1.0)
-    colour, tau = _brute_force(rgb, np.array([1.0, 30.0]), 0, 1, 1.0)
-    np.testing.assert_allclose(table.rgb[1, 0] * -np.expm1(-tau), colour, rtol=1e-9)
-    assert table.rgb[1, 0, 0] > table.rgb[0, 1, 0]  # red in front (column 0) shows more: row = back
-    # Ignoring the attenuation, red's share would be integral (1 - s) kappa(s) ds / integral kappa ds.
-    unattenuated_red = (1.0 + 14.0 - 29.0 / 3.0) / 15.5
-    assert abs(table.rgb[1, 0, 0] - unattenuated_red) > 0.05
+    kappa = np.array([1.0, 30.0])
+    table = build_preintegration_table(rgb, kappa)
+    forward, tau_f = segment_integral(table, 0.0, 0.5, 1.0, 1.0)
+    backward, tau_b = segment_integral(table, 1.0, 0.5, 0.0, 1.0)
+    assert tau_f == pytest.approx(tau_b, rel=1e-14) == pytest.approx(15.5, rel=1e-14)
+    colour, _ = _path_brute_force(rgb, kappa, np.linspace(0.0, 1.0, 5), 1.0, m=1 << 16)
+    np.testing.assert_allclose(forward * segment_opacity(tau_f), colour, atol=0.05)  # tau 3.9 per quarter
+    assert forward[0] > backward[0] and backward[2] > forward[2]
 
 
-def test_orientation_rows_are_back_values():
-    rgb = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    table = build_preintegration_table(rgb, np.array([5.0, 5.0]), dt=1.0)
-    # front = red (column 0), back = blue (row 1): the nearer colour dominates.
-    assert table.rgb[1, 0, 0] > table.rgb[1, 0, 2]
-    assert table.rgb[0, 1, 2] > table.rgb[0, 1, 0]
-    rgba = table.as_rgba32()
-    assert rgba.shape == (2, 2, 4) and rgba.dtype == np.float32
-    assert rgba[1, 0, 3] == np.float32(table.tau[1, 0])
+def test_empty_faint_and_opaque_media_stay_finite():
+    v = np.linspace(0.0, 1.0, N)
+    rgb = np.stack([v, v, v], axis=-1)
+    empty = build_preintegration_table(rgb, np.zeros(N))
+    c, tau = segment_integral(empty, np.array([0.1, 0.7]), np.array([0.2, 0.6]), np.array([0.3, 0.2]), 0.5)
+    assert np.all(tau == 0.0) and np.all(np.isfinite(c))
+    faint = build_preintegration_table(rgb, np.full(N, 1e-30))
+    c, tau = segment_integral(faint, 0.0, 0.5, 1.0, 2.0)
+    assert tau == pytest.approx(2e-30, rel=1e-12)
+    np.testing.assert_allclose(c, 0.5, rtol=1e-6)  # C / A of a faint linear ramp: the mean colour
+    huge = np.full(N, 3e38)  # the largest float32 extinction a LUT may hold
+    opaque = build_preintegration_table(rgb, huge)
+    assert np.all(opaque.kappa == KAPPA_CAP) and np.all(np.isfinite(opaque.as_rgba32()))
+    c, tau = segment_integral(opaque, 0.2, 0.4, 0.9, 1e-6)
+    assert np.isfinite(tau) and segment_opacity(tau) == 1.0 and np.all(np.isfinite(c))
 
 
-def test_faint_and_empty_media():
-    rgb = np.stack([NODES, NODES, NODES], axis=-1)
-    faint = build_preintegration_table(rgb, np.full(N, 1e-12), dt=0.1)
-    np.testing.assert_allclose(faint.tau, 1e-13, rtol=1e-12)
-    assert np.all(np.isfinite(faint.rgb))
-    # C / A for a faint linear ramp is the mean colour along the segment.
-    np.testing.assert_allclose(faint.rgb[N - 1, 0], 0.5, rtol=1e-6)
-    empty = build_preintegration_table(rgb, np.zeros(N), dt=0.1)
-    assert np.all(empty.tau == 0.0)
-    np.testing.assert_array_equal(empty.rgb, np.broadcast_to(rgb[None, :, :], (N, N, 3)))  # Chat(s_f)
+def test_builds_in_well_under_20_ms_at_the_largest_lut():
+    rgb, kappa = _sharp_tf(n=16384)
+    times = []
+    for _ in range(7):
+        start = time.perf_counter()
+        build_preintegration_table(rgb.astype(np.float32), kappa.astype(np.float32), lo=-1.0, hi=1.0).as_rgba32()
+        times.append(time.perf_counter() - start)
+    assert np.median(times) < 0.02, times
 
 
-def test_opaque_segments_stay_finite_and_accurate():
-    rgb, kappa = _sharp_tf(n=16, peak=400.0)
-    table = build_preintegration_table(rgb, kappa, dt=0.5)
-    assert np.all(np.isfinite(table.rgb)) and np.all(np.isfinite(table.tau))
-    colour, tau = _brute_force(rgb, kappa, 4, 11, 0.5)
-    np.testing.assert_allclose(table.rgb[11, 4] * -np.expm1(-tau), colour, rtol=1e-8)
-
-
-def test_lookup_at_nodes_and_between():
-    rgb, kappa = _sharp_tf(n=8)
-    table = build_preintegration_table(rgb, kappa, dt=0.1, lo=-1.0, hi=3.0)
-    values = np.linspace(-1.0, 3.0, 8)
-    got_rgb, got_tau = preintegrated_lookup(table, values[[2, 5]], values[[6, 1]])
-    np.testing.assert_allclose(got_tau, table.tau[[6, 1], [2, 5]], rtol=1e-14)
-    np.testing.assert_allclose(got_rgb, table.rgb[[6, 1], [2, 5]], rtol=1e-14)
-    # Bilinear between texel centres, clamped outside [lo, hi].
-    s_f, s_b = values[2] + 0.25 * (values[3] - values[2]), values[6] + 0.5 * (values[7] - values[6])
-    _, tau = preintegrated_lookup(table, s_f, s_b)
-    top = 0.75 * table.tau[6, 2] + 0.25 * table.tau[6, 3]
-    bottom = 0.75 * table.tau[7, 2] + 0.25 * table.tau[7, 3]
-    assert tau == pytest.approx(0.5 * top + 0.5 * bottom, rel=1e-14)
-    _, tau = preintegrated_lookup(table, [-5.0, 9.0], [7.0, -2.0])
-    np.testing.assert_array_equal(tau, [table.tau[7, 0], table.tau[0, 7]])
-
-
-def test_resampled_size_and_validation():
+def test_validation():
     rgb, kappa = _sharp_tf(n=16)
-    table = build_preintegration_table(rgb, kappa, dt=0.1, size=31)
-    assert table.size == 31 and table.rgb.shape == (31, 31, 3)
-    np.testing.assert_allclose(table.tau[np.arange(0, 31, 2), np.arange(0, 31, 2)], kappa * 0.1, rtol=1e-14)
-    with pytest.raises(ValueError, match="dt"):
-        build_preintegration_table(rgb, kappa, dt=0.0)
     with pytest.raises(ValueError, match="non-negative"):
-        build_preintegration_table(rgb, -kappa, dt=0.1)
+        build_preintegration_table(rgb, -kappa)
     with pytest.raises(ValueError, match="N >= 2"):
-        build_preintegration_table(rgb[:1], kappa[:1], dt=0.1)
+        build_preintegration_table(rgb[:1], kappa[:1])
+    with pytest.raises(ValueError, match="lo < hi"):
+        build_preintegration_table(rgb, kappa, lo=1.0, hi=1.0)
+    with pytest.raises(ValueError, match="finite"):
+        build_preintegration_table(rgb, np.where(kappa > 1, np.inf, kappa))
