@@ -12,12 +12,29 @@ float segment_opacity(float x)
   return 1.0 - exp(-x);
 }
 
-/* Associated colours: acc.rgb is premultiplied, acc.a is the accumulated opacity. Written as
- * an accumulation of opacity, not a product of transmittances, which stalls in float32
- * over thousands of faint segments. */
-void composite_front_to_back(inout vec4 acc, vec3 chat, float opacity)
+/* Front-to-back compositing of associated colours (premultiplied rgb, opacity), in registers,
+ * written as an accumulation of opacity, not a product of transmittances (which stalls in float32
+ * over thousands of faint segments), and summed in two levels so that it does not drift either:
+ * each segment adds into `block` (a plain float32 sum of at most COMPOSITE_BLOCK segments), and
+ * every COMPOSITE_BLOCK steps the block is folded into the total `acc` (composite_fold).
+ * `remaining` is the transmittance 1 - acc.a in front of the block, kept from the last fold.
+ * One plain sum over 64,000 faint segments drifts by up to 8e-4 (relative); the two levels keep
+ * it below 1e-6 at about 5 % of the march's time on llvmpipe, where per-segment Kahan sums (with
+ * `precise`) cost 8 %: docs/DECISIONS.md. The caller starts with acc = block = vec4(0),
+ * remaining = 1, folds when its loop step count is a multiple of COMPOSITE_BLOCK (a block then
+ * holds at most that many segments), and folds once more at the end. */
+#define COMPOSITE_BLOCK 64
+
+void composite_front_to_back(float remaining, inout vec4 block, vec3 chat, float opacity)
 {
-  float w = (1.0 - acc.a) * opacity;
-  acc.rgb += w * chat;
-  acc.a += w;
+  float w = (remaining - block.a) * opacity;
+  block.rgb += w * chat;
+  block.a += w;
+}
+
+void composite_fold(inout vec4 acc, inout vec4 block, inout float remaining)
+{
+  acc += block;
+  block = vec4(0.0);
+  remaining = 1.0 - acc.a;
 }

@@ -14,12 +14,16 @@ import re
 from pathlib import Path
 
 from ..core import choices
+from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
 from .cameras import CAMERA_VIEWS, CameraSpec
 
-__all__ = ["ENGINES", "MODES", "BatchUsageError", "build_parser", "parse_args", "parse_camera", "parse_frames",
-           "parse_shard", "parse_size", "parse_triple", "parse_window"]
+__all__ = ["BATCH_EARLY_TERMINATION", "ENGINES", "MODES", "BatchUsageError", "build_parser", "parse_args",
+           "parse_camera", "parse_frames", "parse_shard", "parse_size", "parse_triple", "parse_window"]
 
 MODES = choices.ids(choices.RENDER_MODES)
+#: Early termination of the batch command unless --early-termination says otherwise: the colour lost is at most
+#: 1e-6, below the float32 compositing noise and 1/1000 of the default step's error (docs/DECISIONS.md).
+BATCH_EARLY_TERMINATION = 1.0 - 1e-6
 ENGINES = choices.ids(choices.ENGINES)
 
 
@@ -209,9 +213,19 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
                            + " (default composite)")
     look.add_argument("--isovalue", type=float, metavar="V",
                       help="iso mode: surface value in data units (default: the middle of the TF's window)")
+    look.add_argument("--evaluation", choices=choices.ids(choices.EVALUATIONS), default="exact",
+                      help="mip, minip, average, iso: " + "; ".join(f"{m.id}: {m.description.lower()}"
+                                                         for m in choices.EVALUATIONS) + " (default exact)")
     look.add_argument("--step", type=float, default=0.5, metavar="VOXELS",
-                      help="distance between samples in voxels of the smallest spacing (default 0.5); the "
-                           "reference engine ignores it (it integrates to convergence)")
+                      help=f"distance between samples in voxels of the smallest spacing, {STEP_VOXELS_MIN:g} or "
+                           "more (default 0.5); a ray takes at most 60,000 segments, so a tiny step may cut long "
+                           "rays short (counted, and reported per frame and in the EXR); the reference engine "
+                           "ignores it (it integrates to convergence)")
+    look.add_argument("--early-termination", type=float, default=BATCH_EARLY_TERMINATION, metavar="A",
+                      help=f"stop a ray once its opacity reaches A ({EARLY_TERMINATION_RANGE[0]:g} .. 1; 1 is off): "
+                           "the colour lost behind is at most 1 - A, recorded in the EXR (default 1 - 1e-6, below "
+                           "float32 compositing noise; Blender's own renders default to 1 - 0.5/255); the "
+                           "reference engine never stops early")
     look.add_argument("--no-jitter", dest="jitter", action="store_false",
                       help="sample every ray at the same offsets (default: per-pixel jitter seeded by the frame "
                            "number, deterministic, no wood-grain rings)")
@@ -270,8 +284,13 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
     """
     parser = build_parser(prog)
     args = parser.parse_args(argv)
-    if args.step is not None and not (math.isfinite(args.step) and args.step > 0):
-        parser.error(f"--step must be a positive number of voxels, got {args.step}")
+    if args.step is not None and not (math.isfinite(args.step) and args.step >= STEP_VOXELS_MIN):
+        parser.error(f"--step must be a number of voxels >= {STEP_VOXELS_MIN:g} (the smallest step VolRay takes), "
+                     f"got {args.step}")
+    low, high = EARLY_TERMINATION_RANGE
+    if not (math.isfinite(args.early_termination) and low <= args.early_termination <= high):
+        parser.error(f"--early-termination must be an opacity in [{low:g}, {high:g}] (1 is off), "
+                     f"got {args.early_termination}")
     if args.header_bytes is not None and args.header_bytes < 0:
         parser.error(f"--header-bytes must be >= 0, got {args.header_bytes}")
     if args.camera is not None and args.camera_from:

@@ -47,6 +47,7 @@ class FrameRecord:
     error: str = ""
     worker: str = ""
     startup_seconds: float = 0.0  # set on the first frame a worker renders: its one-time start-up
+    notes: str = ""  # what the renderer changed (a step other than asked, rays cut short): printed with the frame
 
     def as_dict(self) -> dict:
         return dict(vars(self))
@@ -93,11 +94,14 @@ class Progress:
             filled = int(width * count / max(self.total, 1))
             self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {count}/{self.total} frame "
                               f"{record.frame} {format_duration(record.wall_seconds)}  ETA {eta}   ")
+            if record.notes:
+                self.stream.write(f"\nframe {record.frame}: {record.notes}\n")
             if count == self.total:
                 self.stream.write("\n")
         else:
+            notes = f" [{record.notes}]" if record.notes else ""
             self.stream.write(f"frame {record.frame} ({count}/{self.total}) {format_duration(record.wall_seconds)}, "
-                              f"{rate:.1f} M samples/s ray casting -> {record.path}; ETA {eta}\n")
+                              f"{rate:.1f} M samples/s ray casting -> {record.path}{notes}; ETA {eta}\n")
         self.stream.flush()
 
     def frame_failed(self, frame: int, message: str):

@@ -86,16 +86,18 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         draw_seconds = time.perf_counter() - draw_start
         if self.test_break():
             return
-        self._write_result(frame, width, height, view, projection, _stamp_fields(depsgraph, frame))
+        self._write_result(frame, width, height, view, projection, _stamp_fields(depsgraph, frame, view, projection))
         self.update_progress(1.0)
         # Reading, table baking, GPU upload and read-back: the draw's time outside ray casting and compiling.
         setup_seconds = max(draw_seconds - frame.seconds - frame.stats.get("compile_seconds", 0.0), 0.0)
         last.stats.update(seconds=frame.seconds, samples=frame.total_samples, truncated_rays=frame.truncated_rays,
                           width=width, height=height, draw_seconds=draw_seconds, setup_seconds=setup_seconds,
-                          **frame.stats)
+                          view_matrix=np.asarray(view, np.float64).tolist(),
+                          projection_matrix=np.asarray(projection, np.float64).tolist(), **frame.stats)
         if frame.truncated_rays:
-            self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays hit the step limit; "
-                                     "raise the step or Max Steps")
+            self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays were cut short at the limit of "
+                                     f"{frame.stats.get('max_steps', '?')} segments per ray (step "
+                                     f"{frame.stats.get('step_voxels', 0.0):g} voxel); raise the step or Max Steps")
         for warning in frame.stats.get("warnings", ()):
             self.report({"WARNING"}, f"VolRay: {warning}")
 
@@ -135,8 +137,11 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         viewport.draw_rendered_view(self, context, depsgraph)
 
 
-def _stamp_fields(depsgraph, frame) -> dict:
-    """VolRay's metadata for the image files Blender writes (no timings, so files can be bit-identical)."""
+def _stamp_fields(depsgraph, frame, view=None, projection=None) -> dict:
+    """VolRay's metadata for the image files Blender writes (no timings, so files can be bit-identical); with the
+    camera's matrices (row-major, 16 numbers written with repr: they read back exactly)."""
+    from ..core.camera import matrix_text
+
     scene = depsgraph.scene
     modes, hashes = [], []
     for obj, matrix_world in scene_volumes.volray_objects(depsgraph):
@@ -146,7 +151,10 @@ def _stamp_fields(depsgraph, frame) -> dict:
     return {"VolRay Version": volray_version(), "VolRay Engine": "gpu", "VolRay Mode": ",".join(modes),
             "VolRay TF Hash": ",".join(hashes), "VolRay Step": f"{scene.volray.step_voxels:g} voxels",
             "VolRay Step World": repr(float(frame.stats.get("step_world", 0.0))),
-            "VolRay Jitter": f"seed {jitter_seed(scene)}" if scene.volray.jitter else "off"}
+            "VolRay Jitter": f"seed {jitter_seed(scene)}" if scene.volray.jitter else "off",
+            "VolRay Early Termination": repr(float(scene.volray.early_termination)),
+            **({} if view is None else {"VolRay View Matrix": matrix_text(view),
+                                        "VolRay Projection Matrix": matrix_text(projection)})}
 
 
 def get_panels():

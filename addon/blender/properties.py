@@ -7,7 +7,8 @@ data is (re)loaded through the data cache on file load, undo and render.
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from ..core.choices import OBJECT_FRAME_MODES, RENDER_MODES, enum_items
+from ..core.choices import EVALUATIONS, OBJECT_FRAME_MODES, RENDER_MODES, enum_items
+from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
 from .tf_tree import TREE_IDNAME
 
 MODE_ITEMS = enum_items(RENDER_MODES)
@@ -63,6 +64,12 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
         description="Data value of the surface drawn in Isosurface mode, in data units",
         default=0.5,
     )
+    evaluation: EnumProperty(
+        name="Evaluation",
+        description="How MIP, MinIP, Average and Isosurface evaluate the field along a ray",
+        items=enum_items(EVALUATIONS),
+        default="exact",
+    )
     shading: BoolProperty(
         name="Gradient Shading",
         description="Shade composite samples with a headlight on the data gradient (costs about 6 extra fetches "
@@ -92,14 +99,17 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
 class VolRayRenderSettings(bpy.types.PropertyGroup):
     step_voxels: FloatProperty(
         name="Step",
-        description="Distance between samples along a ray, in voxels of the smallest spacing",
-        default=0.5, min=0.01, soft_min=0.05, soft_max=4.0,
+        description=("Distance between samples along a ray, in voxels of the smallest spacing (down to 0.001; a ray "
+                     "takes at most Max Steps segments, so a tiny step may cut long rays short: they are counted "
+                     "and reported)"),
+        default=0.5, min=STEP_VOXELS_MIN, soft_min=0.05, soft_max=4.0, precision=3,
     )
     early_termination: FloatProperty(
         name="Early Termination",
         description=("Stop a ray once its opacity reaches this value; the colour lost behind is at most "
-                     "1 - value (default: half an 8-bit level)"),
-        default=1.0 - 0.5 / 255.0, min=0.5, max=1.0, precision=6,
+                     "1 - value (default: half an 8-bit level; 1 = off, exact; the batch command defaults to "
+                     "1 - 1e-6)"),
+        default=1.0 - 0.5 / 255.0, min=EARLY_TERMINATION_RANGE[0], max=EARLY_TERMINATION_RANGE[1], precision=6,
     )
     jitter: BoolProperty(
         name="Jitter",

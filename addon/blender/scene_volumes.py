@@ -12,10 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.camera import as_matrix
+from ..core.choices import EVALUATED_MODES
 from ..io import tf_json
 from ..render import draw_items
 from ..render.params import MarchSettings
-from . import session, tf_tree
+from . import objects, session, tf_tree
 
 
 class SceneVolumeError(RuntimeError):
@@ -134,6 +135,8 @@ def load_object(obj, matrix_world, frame: int | None = None) -> SceneVolume:
 
 def object_features(obj_settings, render_settings, tf=None) -> tuple:
     """Shader features for one object: only what it uses is compiled in."""
+    if obj_settings.mode in EVALUATED_MODES:
+        return ("sampled",) if getattr(obj_settings, "evaluation", "exact") == "sampled" else ()
     if obj_settings.mode != "composite":
         return ()
     features = []
@@ -158,7 +161,7 @@ def _draw_items(sv: SceneVolume, render_settings, step_world: float, view, proje
     return draw_items.prepare_items(
         sv.volume.array, sv.matrix_world @ sv.volume.texture_to_object, tf, step_world=step_world,
         voxel_size=sv.world_voxel, mode=settings.mode, features=object_features(settings, render_settings, tf),
-        isovalue=settings.isovalue, data_key=sv.key, view=view, projection=projection, limits=limits,
+        isovalue=objects.isovalue_of(sv.obj), data_key=sv.key, view=view, projection=projection, limits=limits,
         resources=state.resources, warnings=state.scene_warnings, name=sv.obj.name)
 
 
@@ -191,6 +194,17 @@ def march_settings(scene, step_world: float, viewport: bool) -> MarchSettings:
         step_world=step_world,
         jitter=rs.jitter_viewport if viewport else rs.jitter,
         jitter_seed=scene.frame_current,
-        early_termination=rs.early_termination,
-        max_steps=rs.max_steps,
+        early_termination=float(rs.early_termination),
+        max_steps=int(rs.max_steps),
     )
+
+
+def march_stats(scene, march: MarchSettings) -> dict:
+    """The march settings a frame was actually drawn with, for the render stats and the batch metadata.
+
+    The properties are float32 (0.001 is stored as 0.0010000000475), so these are the values used, not the
+    ones asked for; ``early_termination_bias`` bounds the colour lost behind the rays (1 - threshold).
+    """
+    threshold = float(march.early_termination)
+    return {"step_voxels": float(scene.volray.step_voxels), "max_steps": int(march.max_steps),
+            "early_termination": threshold, "early_termination_bias": max(1.0 - threshold, 0.0)}

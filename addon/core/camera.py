@@ -16,8 +16,10 @@ __all__ = [
     "SAFE_RECIPROCAL_TINY",
     "as_matrix",
     "look_at",
+    "matrix_text",
     "ndc_ray_basis",
     "orthographic_matrix",
+    "parse_matrix",
     "perspective_matrix",
     "pixel_rays",
     "ray_box_intersect",
@@ -110,7 +112,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     return m
 
 
-def pixel_rays(view, projection, width, height):
+def pixel_rays(view, projection, width, height, rows=None):
     """World-space ray of every pixel centre: origin on the near plane, unit direction.
 
     Parameters
@@ -119,10 +121,12 @@ def pixel_rays(view, projection, width, height):
         World -> eye and eye -> clip matrices.
     width, height : int
         Image size; row 0 is the bottom row.
+    rows : slice, optional
+        Only these rows of the image (for an image integrated in bands); the same rays as in the whole image.
 
     Returns
     -------
-    origins, dirs : ndarray, shape (height, width, 3)
+    origins, dirs : ndarray, shape (height, width, 3) (the selected rows only, with ``rows``)
 
     Examples
     --------
@@ -132,7 +136,7 @@ def pixel_rays(view, projection, width, height):
     """
     inverse = np.linalg.inv(np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64))
     x = (np.arange(width) + 0.5) / width * 2.0 - 1.0
-    y = (np.arange(height) + 0.5) / height * 2.0 - 1.0
+    y = ((np.arange(height) + 0.5) / height * 2.0 - 1.0)[slice(None) if rows is None else rows]
     ndc_x, ndc_y = np.meshgrid(x, y)  # [row, col], row 0 = bottom (y = -1 side)
 
     def unproject(z):
@@ -243,6 +247,32 @@ def as_matrix(m) -> np.ndarray:
     [[1.0, 0.0], [0.0, 2.0]]
     """
     return np.array([list(row) for row in m], dtype=np.float64)
+
+
+def matrix_text(matrix) -> str:
+    """A 4x4 matrix as header text: 16 numbers, row-major, each written with ``repr`` so it reads back exactly.
+
+    The camera of every frame is stored this way (``volray.view_matrix``, ``volray.projection_matrix``, and the
+    volume's ``volray.texture_to_world``), so an image can be rendered again from its file alone.
+
+    >>> text = matrix_text(np.diag([0.1, 1 / 3, 2.0, 1.0]))
+    >>> text.split()[:2], text.split()[5]
+    (['0.1', '0.0'], '0.3333333333333333')
+    >>> bool(np.array_equal(parse_matrix(text), np.diag([0.1, 1 / 3, 2.0, 1.0])))
+    True
+    """
+    values = np.asarray(matrix, dtype=np.float64)
+    if values.shape != (4, 4):
+        raise ValueError(f"expected a 4x4 matrix, got shape {values.shape}")
+    return " ".join(repr(float(v)) for v in values.ravel())
+
+
+def parse_matrix(text: str) -> np.ndarray:
+    """The 4x4 float64 matrix of ``matrix_text`` (row-major)."""
+    values = np.array([float(v) for v in str(text).split()], dtype=np.float64)
+    if values.size != 16:
+        raise ValueError(f"expected 16 numbers for a 4x4 matrix, got {values.size}")
+    return values.reshape(4, 4)
 
 
 def unproject(view_projection_inverse: np.ndarray, ndc_xyz) -> np.ndarray:

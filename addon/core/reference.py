@@ -11,13 +11,22 @@ ray is one cubic polynomial in ``t`` (clamp to edge included), so
 * ``mip``, ``minip``, ``average`` and ``iso`` are exact per interval (cubic fitted through 4 samples,
   extrema from its derivative, mean from its integral, first crossing of the isovalue by bisection
   on a monotone piece), no refinement needed;
-* ``composite`` cuts each interval into ``m`` sub-steps with 3 nodes each: the optical depth by
-  Simpson (at the midpoint from the quadratic through the nodes), the emission as
-  ``integral Chat(tau) exp(-tau) dtau`` in each sub-step's own optical depth with Chat quadratic in
-  tau (exact for constant colour at any optical thickness), doubling ``m`` until the largest change
-  of any RGBA channel in the chunk is below ``tolerance``. Smooth TFs converge at third to fourth
-  order; a TF with kinks (a piecewise-linear LUT) at second order, so it may reach ``max_substeps``
-  first, which the returned info reports (``converged=False``).
+* ``composite`` cuts each interval further where the cubic has an extremum or an inflection and
+  where it crosses a node at which the TF table bends (``Lut.lookup`` is linear in the value between
+  nodes; an exactly linear node, or one with no extinction on either side, is no cut). On such a
+  piece kappa and Chat are cubic in ``t``: the optical depth (a quartic) is integrated exactly, and
+  the emission ``integral Chat dA`` (``dA = kappa exp(-tau) dt``) is ``Chat_mid A`` exactly plus the
+  remainder ``integral (Chat - Chat_mid) dA``, integrated by the 7-point Kronrod rule; its difference
+  to the embedded 3-point Gauss rule is the piece's error estimate. A piece whose estimate
+  (attenuated by the light in front of it) is over its share of ``tolerance`` (by length) is
+  bisected, up to ``max_substeps`` parts. The image is the Kronrod result; ``info.error_estimate``
+  (per ray, the sum over its pieces; the largest over the rays) and ``info.converged`` report it.
+  Pieces behind an optical depth of 50 are not integrated (their light is below 2e-22). A
+  ``classify`` that is not a ``Lut.lookup`` is taken as smooth, except at the values of its optional
+  ``knots`` attribute: its optical depth is integrated on the Kronrod nodes too (spectral, exact to
+  degree 6), and the estimate includes the depth's. Rays go in chunks and pieces in batches sized by
+  ``memory_mb``, so the working memory does not grow with the image (``render_reference`` makes its
+  rays band by band).
 
 ``render_stepped`` reproduces the GPU's segments exactly (CONVENTIONS.md, "Segments"), with plain
 midpoint sampling or a pre-integration table, in float64: its difference to the reference is the
@@ -32,8 +41,10 @@ Output of the non-composite modes (alpha is 1 where the ray hits the box, 0 else
   value ``>= isovalue``; alpha 1 only where such a point exists; ``info.scalar`` is its depth ``t``.
 
 Measured (2-core x86 CPU, numpy 2.5): 128 x 128 perspective rays through a 64^3 smooth volume
-with a smooth TF (9630 rays hit): composite 5.0 s, converged to 1e-7 at 4 sub-steps per cell
-(9.1 M samples); mip 1.1 s, average 1.2 s, iso 1.5 s; ``render_stepped`` at 0.5 voxel 0.9 s.
+with a smooth TF (9630 rays hit): mip 1.1 s, average 1.2 s, iso 1.5 s; ``render_stepped`` at 0.5
+voxel 0.9 s. Composite on the benchmark's CT phantom (96 x 80 x 64 int16, a 16384-entry LUT, 8071
+rays hit at 128 x 128): 31 s, 45 M pieces, estimated error 8.5e-12, 220 MiB peak resident (the
+sub-step refinement it replaced: 376 s, 5.1 GiB, unconverged at 2.5e-4).
 """
 
 from __future__ import annotations
@@ -44,8 +55,9 @@ import numpy as np
 
 from .camera import pixel_rays, ray_box_intersect, safe_reciprocal, world_rays_to_texture
 from .choices import RENDER_MODES, ids
-from .preintegration import preintegrated_lookup
+from .preintegration import segment_integral
 from .segment_optics import composite_front_to_back, segment_opacity
+from .transfer_function import Lut
 
 __all__ = [
     "KNOWN_MODES",
@@ -82,26 +94,33 @@ class ReferenceSettings:
     mode : str
         One of ``KNOWN_MODES``.
     tolerance : float
-        Composite: stop doubling the sub-steps when no RGBA channel of any ray changes more.
+        Composite: largest estimated error of any ray (any RGBA channel) the integration may leave;
+        pieces over their share are bisected.
     initial_substeps, max_substeps : int
-        Composite: Simpson sub-steps per cell interval at the first level, and the cap.
+        Composite: equal parts each piece (cell interval between TF-node crossings) is first cut into,
+        and the most parts bisection may cut it into.
     isovalue : float
         Iso mode: data value of the surface.
     chunk_rays : int
-        Rays integrated together (memory bound; refinement is decided per chunk).
+        Most rays integrated together (fewer when ``memory_mb`` needs it).
+    memory_mb : float
+        Composite: working memory budget in MiB; rays and pieces are processed in batches that fit.
     """
 
     mode: str = "composite"
     tolerance: float = 1e-7
-    initial_substeps: int = 2
+    initial_substeps: int = 1
     max_substeps: int = 64
     isovalue: float = 0.5
     chunk_rays: int = 2048
+    memory_mb: float = 256.0
 
     def __post_init__(self):
         _check_mode(self.mode)
         if self.initial_substeps < 1 or self.max_substeps < self.initial_substeps:
             raise ValueError("need 1 <= initial_substeps <= max_substeps")
+        if not self.memory_mb > 0:
+            raise ValueError(f"memory_mb must be positive, got {self.memory_mb}")
 
 
 @dataclass
@@ -112,14 +131,24 @@ class RenderInfo:
     ----------
     mode : str
     substeps : int
-        Largest number of Simpson sub-steps per cell interval used (1 for the exact modes).
+        Composite: most parts any piece was cut into (1 for the exact modes).
     converged : bool
-        Composite: every chunk met the tolerance before ``max_substeps``.
+        Composite: every ray's estimated error is within the tolerance.
     max_change : float
-        Composite: largest change at the last doubling, over all chunks.
+        Composite: largest change of any RGBA channel of any ray between the two quadrature orders
+        (3-point Gauss to 7-point Kronrod) of the final pieces.
+    error_estimate : float
+        Composite: largest estimated error of any ray (the sum over its pieces of the Gauss-Kronrod
+        differences, attenuated; an upper estimate of ``max_change``).
+    tolerance : float
+        Composite: the tolerance it was asked for.
     rays_hit : int
     samples : int
         Trilinear samples taken.
+    pieces : int
+        Composite: pieces integrated (after culling and bisection: counted when cut).
+    evaluations : int
+        Composite: quadrature nodes evaluated (a cubic and a TF lookup each, no trilinear sample).
     scalar : ndarray
         Per ray: max / min / mean value, iso depth (``inf`` where no surface), NaN where no hit;
         zeros for composite.
@@ -129,8 +158,12 @@ class RenderInfo:
     substeps: int = 1
     converged: bool = True
     max_change: float = 0.0
+    error_estimate: float = 0.0
+    tolerance: float = 0.0
     rays_hit: int = 0
     samples: int = 0
+    pieces: int = 0
+    evaluations: int = 0
     scalar: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
@@ -283,100 +316,436 @@ def _cell_intervals(shape_zyx, rays):
 
 # --------------------------------------------------------------------------------------------
 # Reference modes on one chunk of hit rays
+#
+# Composite: the piecewise integral.
+# A ray is cut at the planes of voxel centres (the field is one cubic between them), at the cubic's
+# extrema and inflections and where the cubic crosses a node at which the TF table bends: on each
+# piece a table lookup is linear in the value, so kappa and Chat are cubic in t, the optical depth is
+# a quartic integrated exactly, and the emission ``integral Chat dA`` (dA = kappa exp(-tau) dt) is
+# ``Chat_mid A`` exactly plus a small remainder integrated by a 3-point Gauss / 7-point Kronrod pair,
+# whose difference is the error estimate. A piece over its share of the tolerance is bisected.
+
+#: Gauss-Kronrod pair on [0, 1]: the 7-point Kronrod rule reuses the 3-point Gauss nodes (indices 1, 3, 5).
+_K7_NODES = 0.5 + 0.5 * np.array([
+    -0.960491268708020283423507092629, -0.774596669241483377035853079956, -0.434243749346802558002071502844, 0.0,
+    0.434243749346802558002071502844, 0.774596669241483377035853079956, 0.960491268708020283423507092629])
+_K7_WEIGHTS = 0.5 * np.array([
+    0.104656226026467265193823857192, 0.268488089868333440728569287594, 0.401397414775962222905051818618,
+    0.450916538658474142345110087045, 0.401397414775962222905051818618, 0.268488089868333440728569287594,
+    0.104656226026467265193823857192])
+_G3_OF_K7 = np.array([1, 3, 5])
+_G3_WEIGHTS = 0.5 * np.array([5.0, 8.0, 5.0]) / 9.0
+#: ``tau(node j) = sum_i S[j, i] kappa(node i)`` on [0, 1], exact for kappa a polynomial of degree < 7 (the
+#: Lagrange basis of the nodes in Legendre form, integrated from 0: well conditioned, unlike monomials).
+_K7_CUMULATIVE = 0.5 * np.polynomial.legendre.legval(
+    2.0 * _K7_NODES - 1.0, np.polynomial.legendre.legint(
+        np.linalg.solve(np.polynomial.legendre.legvander(2.0 * _K7_NODES - 1.0, 6), np.eye(7)), lbnd=-1)).T
+#: A piece behind this optical depth is not integrated: its light is below exp(-50) < 2e-22.
+_TAU_CUT = 50.0
+#: Working memory of one piece in a batch (its scalars and 7 nodes, with temporaries), for the memory budget.
+_PIECE_BYTES = 1024
+#: Pieces per batch at most: their arrays stay in the CPU's cache (measured fastest near 2^14).
+_BATCH_PIECES = 1 << 14
+#: Rays set up together (texture-space rays and their box intervals).
+_RAY_BLOCK = 1 << 16
+#: Working memory of one ray's cell slot (``_cell_intervals``) and of one cell interval.
+_SLOT_BYTES = 64
+_INTERVAL_BYTES = 512
 
 
-def _composite_level(array, classify, rays, cells, m):
-    ray, slot, t_a, t_b, slots = cells
-    u = np.linspace(0.0, 1.0, 2 * m + 1)
-    length = t_b - t_a
-    t = t_a[:, None] + length[:, None] * u
-    rgb, kappa = _classify(classify, _sample_values(array, rays, ray, t))
-    h = (length / m)[:, None]
-    k0, km, k1 = kappa[:, 0:-1:2], kappa[:, 1::2], kappa[:, 2::2]
-    d_tau = h / 6.0 * (k0 + 4.0 * km + k1)  # Simpson per sub-step
-    half_tau = h / 24.0 * (5.0 * k0 + 8.0 * km - k1)  # quadratic through the nodes, first half
-    interval_tau = d_tau.sum(axis=1)
-    # Optical depth in front of each interval: exclusive cumulative sum per ray (on the slot grid,
-    # so sums never run across rays and lose precision).
-    grid = np.zeros((len(rays.t_start), slots))
-    grid[ray, slot] = interval_tau
-    before = (np.cumsum(grid, axis=1) - grid)[ray, slot]
-    tau_front = before[:, None] + np.cumsum(d_tau, axis=1) - d_tau
-    c0, cm, c1 = rgb[:, 0:-1:2], rgb[:, 1::2], rgb[:, 2::2]
-    local = _emission_in_depth(c0, cm, c1, half_tau, d_tau)
-    colour = (np.exp(-tau_front)[..., None] * local).sum(axis=1)
-    out = np.zeros((len(rays.t_start), 4))
-    for c in range(3):
-        out[:, c] = np.bincount(ray, weights=colour[:, c], minlength=len(rays.t_start))
-    out[:, 3] = segment_opacity(grid.sum(axis=1))
-    return out, t.size
+@dataclass(frozen=True)
+class _Table:
+    """A baked TF table as its lookup sees it: linear in ``w = (v - lo) scale`` between nodes ``w = 0 .. N-1``.
 
-
-def _exp_moments(depth):
-    """``mu_k = integral_0^T tau^k exp(-tau) dtau`` for k = 0, 1, 2, accurate for small and large T."""
-    # mu_k = k! exp(-T) sum_{j > k} T^j / j!: the series has no cancellation for small T; the
-    # closed forms 1 - e (1 + T ...) do for large T, and cancel badly below T ~ 1.
-    e = np.exp(-depth)
-    small = depth < 1.0
-    t = np.where(small, depth, 0.0)
-    term = t.copy()
-    series = [np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)]
-    for j in range(1, 26):  # term = T^j / j!
-        for k in range(3):
-            if j > k:
-                series[k] = series[k] + term
-        term = term * t / (j + 1)
-    mu0 = np.where(small, e * series[0], -np.expm1(-depth))
-    mu1 = np.where(small, e * series[1], 1.0 - e * (1.0 + depth))
-    mu2 = np.where(small, 2.0 * e * series[2], 2.0 - e * (depth * depth + 2.0 * depth + 2.0))
-    return mu0, mu1, mu2
-
-
-def _emission_in_depth(c0, cm, c1, mid_depth, depth):
-    """``integral_0^T Chat(tau) exp(-tau) dtau`` over one sub-step, in its own optical depth.
-
-    The change of variable ``dA = kappa exp(-tau) dt = exp(-tau) dtau`` makes the rule exact for a
-    constant colour whatever kappa does (optically thick cells need no refinement). Chat is taken
-    quadratic in tau through the three nodes (depths 0, ``mid_depth``, ``depth``) when the middle
-    node is well inside, else linear on each half, which stays well-posed when kappa vanishes on
-    part of the sub-step (then the nodes' depths nearly coincide).
+    Extended segment ``e`` (``e = 0``: ``w < 0``, ``e = k``: between nodes ``k - 1`` and ``k``, ``e = N``:
+    ``w > N - 1``) holds ``rgba(w) = base[e] + slope[e] (w - w_ref[e])``; ``knots`` are the nodes where
+    the table bends (an exactly linear node, or one with zero extinction on both sides, is no cut).
     """
-    a, total = mid_depth[..., None], depth[..., None]
-    mu0, mu1, mu2 = (m[..., None] for m in _exp_moments(depth))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = a / total
-        f01 = (cm - c0) / a
-        f012 = ((c1 - cm) / (total - a) - f01) / total
-        quadratic = c0 * mu0 + f01 * mu1 + f012 * (mu2 - a * mu1)
-    well_posed = (ratio > 0.25) & (ratio < 0.75)
-    return np.where(well_posed, quadratic, _emission_two_halves(c0, cm, c1, mid_depth, depth))
+
+    lo: float
+    scale: float
+    base: np.ndarray
+    slope: np.ndarray
+    w_ref: np.ndarray
+    knots: np.ndarray
+    tinted: np.ndarray  # the segment's colour varies
+
+    @classmethod
+    def of(cls, classify):
+        """The table behind ``classify`` if it is a ``Lut.lookup``, else None."""
+        lut = getattr(classify, "__self__", None)
+        if not isinstance(lut, Lut) or getattr(classify, "__func__", None) is not Lut.lookup:
+            return None
+        t = np.asarray(lut.table, dtype=np.float64)
+        n = len(t)
+        lo, hi = (float(x) for x in lut.domain)
+        slope = np.zeros((n + 1, 4))
+        slope[1:n] = np.diff(t, axis=0)
+        base = np.concatenate([t[:1], t])
+        w_ref = np.concatenate([[0.0], np.arange(n, dtype=np.float64)])
+        dark = (base[:, 3] == 0.0) & (slope[:, 3] == 0.0)  # no extinction on the segment: nothing to see
+        bends = np.any(slope[:-1] != slope[1:], axis=1) & ~(dark[:-1] & dark[1:])
+        knots = np.nonzero(bends)[0].astype(np.float64)
+        return cls(lo, (n - 1) / (hi - lo), base, slope, w_ref, knots, np.any(slope[:, :3] != 0.0, axis=1))
+
+    def segment(self, w):
+        return np.clip(np.floor(w) + 1.0, 0, len(self.base) - 1).astype(np.intp)
 
 
-def _emission_two_halves(c0, cm, c1, mid_depth, depth):
-    second = np.maximum(depth - mid_depth, 0.0)
-    mu0_a, mu1_a, _ = _exp_moments(mid_depth)
-    mu0_b, mu1_b, _ = _exp_moments(second)
+def _composite_model(classify):
+    """``(table, knots, lo, scale)``: a ``_Table`` for a LUT lookup, else the callable's ``knots`` (values)."""
+    table = _Table.of(classify)
+    if table is not None:
+        return table, table.knots, table.lo, table.scale
+    knots = getattr(classify, "knots", None)
+    knots = np.unique(np.asarray(knots, dtype=np.float64)) if knots is not None else np.zeros(0)
+    return None, knots[np.isfinite(knots)], 0.0, 1.0
+
+
+def _monotone_bounds(c):
+    """Ends ``u`` (``[I, 5]``) of the pieces on which the cubic ``c`` is monotone and convex or concave, values there.
+
+    The cuts are 0, the extrema and the inflection point in (0, 1), and 1 (invalid ones at 1): on such a
+    piece Newton's method from the right side converges monotonically, so crossings are found fast.
+    """
     with np.errstate(divide="ignore", invalid="ignore"):
-        slope_a = np.where(mid_depth > 0, mu1_a / mid_depth, 0.0)[..., None]
-        slope_b = np.where(second > 0, mu1_b / second, 0.0)[..., None]
-    first = c0 * mu0_a[..., None] + (cm - c0) * slope_a
-    rest = cm * mu0_b[..., None] + (c1 - cm) * slope_b
-    return first + np.exp(-mid_depth)[..., None] * rest
+        bend = -c[:, 2] / (3.0 * c[:, 3])
+    bend = np.where(np.isfinite(bend) & (bend > 0.0) & (bend < 1.0), bend, 1.0)
+    u = np.sort(np.concatenate([np.zeros((len(c), 1)), _critical_points(c), bend[:, None], np.ones((len(c), 1))],
+                               axis=1), axis=1)
+    return u, _cubic(c[:, None, :], u)
+
+
+def _crossing_counts(w_ends, knots):
+    """First knot index and number of knots strictly inside each monotone piece (``[I, 4]`` each)."""
+    lo = np.minimum(w_ends[:, :-1], w_ends[:, 1:])
+    hi = np.maximum(w_ends[:, :-1], w_ends[:, 1:])
+    j0 = np.searchsorted(knots, lo, side="right")
+    return j0, np.maximum(np.searchsorted(knots, hi, side="left") - j0, 0)
+
+
+#: A crossing is located to this residual of the cubic (in knot units: a cut that far off a knot costs nothing).
+_CROSSING_RESIDUAL = 1e-10
+
+
+def _solve_monotone(c, target, lo, hi, rising, guess, iterations=40):
+    """``u`` in ``[lo, hi]`` with ``cubic(c, u) = target``, the cubic monotone there (``guess`` inside).
+
+    Newton from the best point so far and the chord of the bracket, both kept inside the bracket, which
+    shrinks with each: quadratic convergence from a good guess, no stalls from a bad one.
+    """
+    sign = np.where(rising, 1.0, -1.0)
+    c = c * sign[:, None]
+    c[:, 0] -= sign * target  # g = sign (cubic - target) increases on [lo, hi]
+    g_lo, g_hi = _cubic(c, lo), _cubic(c, hi)
+    x = np.clip(guess, lo, hi)
+    g = _cubic(c, x)
+    out = x.copy()
+    idx = np.arange(len(lo))
+    for _ in range(iterations):
+        below = g < 0.0
+        lo, g_lo = np.where(below, x, lo), np.where(below, g, g_lo)
+        hi, g_hi = np.where(below, hi, x), np.where(below, g_hi, g)
+        done = (np.abs(g) <= _CROSSING_RESIDUAL) | (hi - lo <= 4e-16)
+        out[idx] = x
+        keep = ~done
+        if not keep.any():
+            break
+        idx, c, lo, hi, g_lo, g_hi, x, g = (a[keep] for a in (idx, c, lo, hi, g_lo, g_hi, x, g))
+        slope = c[:, 1] + x * (2.0 * c[:, 2] + 3.0 * c[:, 3] * x)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = x - g / slope
+            chord = lo - g_lo * (hi - lo) / (g_hi - g_lo)
+        chord = np.where((chord > lo) & (chord < hi), chord, 0.5 * (lo + hi))
+        x = np.where((newton > lo) & (newton < hi), newton, chord)
+        g = _cubic(c, x)
+    return out
+
+
+def _chord_guess(u_ends, w_ends, sub, target):
+    """First guesses of the crossings: the chord of each monotone piece."""
+    ua, uz = u_ends[:, :-1].reshape(-1)[sub], u_ends[:, 1:].reshape(-1)[sub]
+    wa, wz = w_ends[:, :-1].reshape(-1)[sub], w_ends[:, 1:].reshape(-1)[sub]
+    return ua + (uz - ua) * (target - wa) / (wz - wa)
+
+
+def _pieces(c, u_ends, w_ends, j0, counts, knots):
+    """Pieces ``(interval, u0, u1)`` of cell intervals with cubics ``c``, in ray order, cut at the knots."""
+    n_int, parts = counts.shape
+    n = counts.reshape(-1)  # monotone piece s of interval i is parts * i + s
+    ua, uz = u_ends[:, :-1].reshape(-1), u_ends[:, 1:].reshape(-1)
+    wa, wz = w_ends[:, :-1].reshape(-1), w_ends[:, 1:].reshape(-1)
+    per = n + 1  # its crossings, then its end
+    offsets = np.cumsum(per) - per
+    right = np.empty(int(per.sum()))
+    right[offsets + n] = uz
+    crossings = int(n.sum())
+    if crossings:
+        sp = np.repeat(np.arange(len(n)), n)
+        rank = np.arange(crossings) - np.repeat(np.cumsum(n) - n, n)
+        rising = wz[sp] > wa[sp]
+        first = j0.reshape(-1)[sp]
+        target = knots[np.where(rising, first + rank, first + n[sp] - 1 - rank)]
+        guess = _chord_guess(u_ends, w_ends, sp, target)
+        right[offsets[sp] + rank] = _solve_monotone(c[sp // parts], target, ua[sp], uz[sp], rising, guess)
+    interval = np.repeat(np.repeat(np.arange(n_int), parts), per)
+    left = np.empty_like(right)
+    left[1:] = right[:-1]
+    left[offsets[0::parts]] = 0.0
+    bad = np.nonzero(right < left)[0]  # roots of nearly coincident crossings out of order (rounding)
+    while len(bad):
+        right[bad] = left[bad]
+        nxt = bad[bad + 1 < len(right)] + 1
+        left[nxt] = np.where(interval[nxt] == interval[nxt - 1], right[nxt - 1], left[nxt])
+        bad = np.nonzero(right < left)[0]
+    keep = right > left
+    return interval[keep], left[keep], right[keep]
+
+
+def _subdivide(interval, u0, u1, m):
+    if m == 1:
+        return interval, u0, u1
+    k = np.arange(m) / m
+    du = (u1 - u0)[:, None]
+    a = (u0[:, None] + du * k).reshape(-1)
+    b = np.concatenate([a.reshape(-1, m)[:, 1:], u1[:, None]], axis=1).reshape(-1)
+    return np.repeat(interval, m), a, b
+
+
+def _per_ray_exclusive(values, ray):
+    """Sum of ``values`` before each entry within its ray's run (entries sorted by ray)."""
+    total = np.cumsum(values)
+    start = np.ones(len(ray), dtype=bool)
+    start[1:] = ray[1:] != ray[:-1]
+    first = np.maximum.accumulate(np.where(start, np.arange(len(ray)), 0))
+    return total - values - (total[first] - values[first])
+
+
+@dataclass
+class _Chunk:
+    """One chunk of rays: per cell interval its ray, world length and cubic; per ray the accumulators."""
+
+    ray: np.ndarray
+    length: np.ndarray
+    cubic: np.ndarray
+    ray_length: np.ndarray
+    tau: np.ndarray
+    colour: np.ndarray
+    error: np.ndarray
+    change: np.ndarray
+    tau_change: np.ndarray
+    substeps: int = 1
+    pieces: int = 0
+    evaluations: int = 0
+
+
+#: Powers ``s^k`` and ``s^(k+1) / (k+1)`` (k = 0..3) at the Kronrod nodes: a local cubic and its integral there.
+_K7_POWERS = np.vander(_K7_NODES, 4, increasing=True)
+_K7_INTEGRALS = np.vander(_K7_NODES, 5, increasing=True)[:, 1:] / np.arange(1.0, 5.0)
+#: Both rules as one matrix: ``values @ _K7_G3`` gives the Kronrod and the Gauss sums.
+_K7_G3 = np.stack([_K7_WEIGHTS, np.zeros(7)], axis=1)
+_K7_G3[_G3_OF_K7, 1] = _G3_WEIGHTS
+
+
+def _local_cubic(c, u0, du, shift):
+    """Coefficients in ``s`` of ``cubic(c, u0 + du s) - shift`` (``s`` in [0, 1] across a piece)."""
+    a0, a1, a2, a3 = c.T
+    out = np.empty((len(u0), 4))
+    out[:, 0] = a0 + u0 * (a1 + u0 * (a2 + u0 * a3)) - shift
+    out[:, 1] = du * (a1 + u0 * (2.0 * a2 + 3.0 * a3 * u0))
+    out[:, 2] = du * du * (a2 + 3.0 * a3 * u0)
+    out[:, 3] = du * du * du * a3
+    return out
+
+
+def _table_depth(table, ch, interval, u0, du, seg):
+    """Local cubics ``f = w - w_ref`` of pieces on table segments ``seg`` and their exact optical depths."""
+    local = _local_cubic(ch.cubic[interval], u0, du, table.w_ref[seg])
+    f_integral = local @ np.array([1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0])
+    depth = (ch.length[interval] * du) * (table.base[seg, 3] + table.slope[seg, 3] * f_integral)
+    return local, np.maximum(depth, 0.0)
+
+
+def _table_emission(table, ch, interval, du, seg, local, depth):
+    """Emission ``integral Chat dA`` of pieces and the Gauss-Kronrod difference of its remainder (``[P, 3]``)."""
+    f = local @ _K7_POWERS.T
+    base, slope = table.base[seg], table.slope[seg]
+    scale = ch.length[interval] * du
+    a, b = (scale * base[:, 3])[:, None], (scale * slope[:, 3])[:, None]
+    tau = a * _K7_NODES + b * (local @ _K7_INTEGRALS.T)
+    f_mid = f[:, 3].copy()
+    f -= f_mid[:, None]
+    g = f * (base[:, 3:4] + slope[:, 3:4] * (f + f_mid[:, None])) * np.exp(-tau)
+    rest = scale[:, None] * (g @ _K7_G3)
+    colour = (base[:, :3] + slope[:, :3] * f_mid[:, None]) * segment_opacity(depth)[:, None]
+    return colour + slope[:, :3] * rest[:, :1], slope[:, :3] * (rest[:, :1] - rest[:, 1:])
+
+
+def _batch_limit(settings):
+    """Pieces integrated together: within the memory budget, and small enough to stay in the CPU's cache."""
+    return max(1, min(_BATCH_PIECES, int(settings.memory_mb * 2**20 // _PIECE_BYTES)))
+
+
+def _slices(count, limit):
+    return [slice(a, min(a + limit, count)) for a in range(0, count, limit)]
+
+
+def _table_batch(table, ch, interval, u0, u1, settings):
+    seg = table.segment(_cubic(ch.cubic[interval], 0.5 * (u0 + u1)))
+    m = settings.initial_substeps
+    interval, u0, u1 = _subdivide(interval, u0, u1, m)
+    seg = np.repeat(seg, m)
+    du = u1 - u0
+    local, depth = _table_depth(table, ch, interval, u0, du, seg)
+    ray = ch.ray[interval]
+    before = ch.tau[ray] + _per_ray_exclusive(depth, ray)
+    ch.tau += np.bincount(ray, weights=depth, minlength=len(ch.tau))
+    ch.pieces += len(depth)
+    visible = (before < _TAU_CUT) & (depth > 0.0)
+    flat = visible & ~table.tinted[seg]  # constant colour: exactly Chat A
+    idx = np.nonzero(flat)[0]
+    _add_rows(ch.colour, ray[idx], (np.exp(-before[idx]) * segment_opacity(depth[idx]))[:, None]
+              * table.base[seg[idx], :3])
+    idx = np.nonzero(visible & ~flat)[0]
+    level = [(interval[idx], u0[idx], du[idx], seg[idx], local[idx], depth[idx], np.exp(-before[idx]))]
+    limit = _batch_limit(settings)
+    while level:
+        ch.substeps = max(ch.substeps, m)
+        refine = 2 * m <= settings.max_substeps
+        children = []
+        for interval, u0, du, seg, local, depth, weight in level:
+            for sl in _slices(len(interval), limit):
+                children += _table_level(table, ch, settings, refine, interval[sl], u0[sl], du[sl], seg[sl],
+                                         local[sl], depth[sl], weight[sl])
+        level, m = children, 2 * m
+
+
+def _table_level(table, ch, settings, refine, interval, u0, du, seg, local, depth, weight):
+    """Integrate pieces; accumulate those within their error share, return the halves of the others."""
+    colour, change = _table_emission(table, ch, interval, du, seg, local, depth)
+    ch.evaluations += _K7_NODES.size * len(interval)
+    ray = ch.ray[interval]
+    error = weight * np.abs(change).max(axis=1)
+    split = error > 0.5 * settings.tolerance * ch.length[interval] * du / ch.ray_length[ray]
+    split &= refine
+    done = ~split
+    _add_rows(ch.colour, ray[done], weight[done, None] * colour[done])
+    _add_rows(ch.change, ray[done], weight[done, None] * change[done])
+    ch.error += np.bincount(ray[done], weights=error[done], minlength=len(ch.error))
+    if not split.any():
+        return []
+    interval, u0, du, seg, weight = interval[split], u0[split], 0.5 * du[split], seg[split], weight[split]
+    _, front = _table_depth(table, ch, interval, u0, du, seg)
+    interval, seg, du = np.repeat(interval, 2), np.repeat(seg, 2), np.repeat(du, 2)
+    u0 = np.stack([u0, u0 + du[0::2]], 1).reshape(-1)
+    weight = np.stack([weight, weight * np.exp(-front)], 1).reshape(-1)
+    local, depth = _table_depth(table, ch, interval, u0, du, seg)
+    ch.pieces += len(interval) // 2
+    return [(interval, u0, du, seg, local, depth, weight)]
+
+
+def _add_rows(target, rows, values):
+    for k in range(values.shape[1]):
+        target[:, k] += np.bincount(rows, weights=values[:, k], minlength=len(target))
+
+
+def _generic_emission(classify, ch, interval, u0, u1):
+    """Optical depth, emission and their estimated errors of pieces, classifying at the Kronrod nodes."""
+    du = u1 - u0
+    x = u0[:, None] + du[:, None] * _K7_NODES
+    rgb, kappa = _classify(classify, _cubic(ch.cubic[interval][:, None, :], x))
+    scale = (ch.length[interval] * du)[:, None]
+    tau = scale * (kappa @ _K7_CUMULATIVE.T)
+    depth_k = scale[:, 0] * (kappa @ _K7_WEIGHTS)
+    depth_g = scale[:, 0] * (kappa[:, _G3_OF_K7] @ _G3_WEIGHTS)
+    mid = rgb[:, 3]
+    g = (rgb - mid[:, None, :]) * (kappa * np.exp(-tau))[..., None]
+    colour_k = mid * segment_opacity(depth_k)[:, None] + scale * np.einsum("pnc,n->pc", g, _K7_WEIGHTS)
+    colour_g = mid * segment_opacity(depth_g)[:, None] + scale * np.einsum(
+        "pnc,n->pc", g[:, _G3_OF_K7], _G3_WEIGHTS)
+    return np.maximum(depth_k, 0.0), colour_k, colour_k - colour_g, depth_k - depth_g
+
+
+def _generic_batch(classify, ch, interval, u0, u1, settings):
+    m = settings.initial_substeps
+    interval, u0, u1 = _subdivide(interval, u0, u1, m)
+    ch.pieces += len(interval)
+    kept, level, limit = [], [(interval, u0, u1)], _batch_limit(settings)
+    while level:
+        ch.substeps = max(ch.substeps, m)
+        children = []
+        for interval, u0, u1 in level:
+            for sl in _slices(len(interval), limit):
+                i, a, b = interval[sl], u0[sl], u1[sl]
+                depth, colour, change, depth_change = _generic_emission(classify, ch, i, a, b)
+                ch.evaluations += _K7_NODES.size * len(i)
+                error = np.abs(change).max(axis=1) + np.abs(depth_change)
+                split = error > 0.5 * settings.tolerance * ch.length[i] * (b - a) / ch.ray_length[ch.ray[i]]
+                split &= 2 * m <= settings.max_substeps
+                done = ~split
+                kept.append((i[done], a[done], depth[done], colour[done], change[done], depth_change[done],
+                             error[done]))
+                if split.any():
+                    children.append(_subdivide(i[split], a[split], b[split], 2))
+                    ch.pieces += int(split.sum())
+        level, m = children, 2 * m
+    # The pieces in ray order again, then front to back: the attenuation in front of each is only known now.
+    interval, u0, depth, colour, change, depth_change, error = (np.concatenate(k) for k in zip(*kept))
+    order = np.lexsort((u0, interval))
+    interval, depth, colour, change, depth_change, error = (
+        a[order] for a in (interval, depth, colour, change, depth_change, error))
+    ray = ch.ray[interval]
+    weight = np.exp(-(ch.tau[ray] + _per_ray_exclusive(depth, ray)))
+    _add_rows(ch.colour, ray, weight[:, None] * colour)
+    _add_rows(ch.change, ray, weight[:, None] * change)
+    ch.error += np.bincount(ray, weights=weight * error, minlength=len(ch.error))
+    ch.tau_change += np.bincount(ray, weights=depth_change, minlength=len(ch.tau))
+    ch.tau += np.bincount(ray, weights=depth, minlength=len(ch.tau))
 
 
 def _composite_chunk(array, classify, rays, cells, settings):
-    m = settings.initial_substeps
-    image, samples = _composite_level(array, classify, rays, cells, m)
-    change = np.inf
-    while m * 2 <= settings.max_substeps:
-        m *= 2
-        finer, n_samples = _composite_level(array, classify, rays, cells, m)
-        samples += n_samples
-        change = float(np.max(np.abs(finer - image))) if finer.size else 0.0
-        image = finer
-        if change <= settings.tolerance:
-            break
-    return image, np.zeros(len(rays.t_start)), m, change <= settings.tolerance, change, samples
+    table, knots, lo, scale = _composite_model(classify)
+    ray, _slot, t_a, t_b, _slots = cells
+    coeffs, samples = _interval_cubics(array, rays, cells)
+    finite = np.all(np.isfinite(coeffs), axis=1)  # a NaN voxel makes its cells NaN: transparent, as in lookups
+    if not finite.all():
+        ray, t_a, t_b, coeffs = ray[finite], t_a[finite], t_b[finite], coeffs[finite]
+    cubic = coeffs * scale
+    cubic[:, 0] = (coeffs[:, 0] - lo) * scale
+    n_rays = len(rays.t_start)
+    ch = _Chunk(ray, t_b - t_a, cubic, rays.t_end - rays.t_start, np.zeros(n_rays), np.zeros((n_rays, 3)),
+                np.zeros(n_rays), np.zeros((n_rays, 3)), np.zeros(n_rays))
+    u_ends, w_ends = _monotone_bounds(cubic)
+    j0, counts = _crossing_counts(w_ends, knots)
+    # Batches of consecutive intervals (so of whole or partial rays, in order) within the memory budget.
+    per_interval = (counts.sum(axis=1) + counts.shape[1]) * settings.initial_substeps
+    limit = _batch_limit(settings)
+    ends = np.cumsum(per_interval)
+    start = 0
+    while start < len(ray):
+        stop = max(int(np.searchsorted(ends, (ends[start - 1] if start else 0) + limit, side="right")), start + 1)
+        sl = np.arange(start, stop)
+        start = stop
+        if table is not None:
+            sl = sl[ch.tau[ray[sl]] < _TAU_CUT]  # rays already opaque: nothing behind is seen
+            if not len(sl):
+                continue
+        sub = _Chunk(ray[sl], ch.length[sl], cubic[sl], ch.ray_length, ch.tau, ch.colour, ch.error, ch.change,
+                     ch.tau_change)
+        interval, u0, u1 = _pieces(cubic[sl], u_ends[sl], w_ends[sl], j0[sl], counts[sl], knots)
+        if table is not None:
+            _table_batch(table, sub, interval, u0, u1, settings)
+        else:
+            _generic_batch(classify, sub, interval, u0, u1, settings)
+        ch.substeps = max(ch.substeps, sub.substeps)
+        ch.pieces += sub.pieces
+        ch.evaluations += sub.evaluations
+    out = np.zeros((n_rays, 4))
+    out[:, :3] = ch.colour
+    out[:, 3] = segment_opacity(ch.tau)
+    change = np.concatenate([ch.change, (np.exp(-ch.tau) * ch.tau_change)[:, None]], axis=1)
+    error = ch.error + np.exp(-ch.tau) * np.abs(ch.tau_change)
+    return out, ch, float(np.abs(change).max(initial=0.0)), float(error.max(initial=0.0)), samples
 
 
 def _interval_cubics(array, rays, cells):
@@ -395,8 +764,12 @@ def _critical_points(coeffs):
     """Roots of the cubic's derivative in (0, 1), sorted, invalid ones set to 1: shape (I, 2)."""
     _, a1, a2, a3 = coeffs.T
     a, b, c = 3.0 * a3, 2.0 * a2, a1
-    disc = b * b - 4.0 * a * c
     with np.errstate(divide="ignore", invalid="ignore"):
+        # The roots do not change with the scale: normalised, b * b cannot overflow for values near 1e300.
+        size = np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(c))
+        size = np.where(size > 0.0, size, 1.0)
+        a, b, c = a / size, b / size, c / size
+        disc = b * b - 4.0 * a * c
         # Stable quadratic roots: q = -(b + sign(b) sqrt(disc)) / 2, roots q / a and c / q.
         q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
         roots = np.stack([q / a, c / q], axis=-1)
@@ -474,6 +847,8 @@ def _headlight(grad_index, texture_to_world, shape_zyx, dirs):
     n = np.array(shape_zyx[::-1], dtype=np.float64)
     world_to_index = np.diag(n) @ np.linalg.inv(np.asarray(texture_to_world, dtype=np.float64)[:3, :3])
     grad = grad_index @ world_to_index
+    size = np.max(np.abs(grad), axis=-1, keepdims=True)  # |n . d| does not change with the scale: no overflow
+    grad = grad / np.where(size > 0.0, size, 1.0)
     norm = np.linalg.norm(grad, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         shade = np.abs(np.sum(grad * dirs, axis=-1)) / norm
@@ -534,31 +909,44 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     origins = np.asarray(origins, dtype=np.float64)
     dirs = np.asarray(dirs, dtype=np.float64)
     shape = origins.shape[:-1]
-    o_tex, d_tex, t_start, t_end, hit = _texture_rays(origins.reshape(-1, 3), dirs.reshape(-1, 3), texture_to_world)
-    out = np.zeros((len(hit), 4))
-    scalar = np.full(len(hit), np.nan if settings.mode != "composite" else 0.0)
+    flat_origins, flat_dirs = origins.reshape(-1, 3), dirs.reshape(-1, 3)
+    out = np.zeros((len(flat_origins), 4))
+    scalar = np.full(len(flat_origins), np.nan if settings.mode != "composite" else 0.0)
     if settings.mode == "iso":
         scalar[:] = np.inf
-    info = RenderInfo(mode=settings.mode, rays_hit=int(hit.sum()))
-    hit_index = np.nonzero(hit)[0]
-    flat_dirs = dirs.reshape(-1, 3)
-    for c0 in range(0, len(hit_index), settings.chunk_rays):
-        idx = hit_index[c0 : c0 + settings.chunk_rays]
-        rays = _Rays(o_tex[idx], d_tex[idx], t_start[idx], t_end[idx])
-        cells = _cell_intervals(array.shape, rays)
-        if settings.mode == "composite":
-            rgba, value, m, ok, change, samples = _composite_chunk(array, classify, rays, cells, settings)
-            info.substeps = max(info.substeps, m)
-            info.converged &= bool(ok)
-            info.max_change = max(info.max_change, change)
-        elif settings.mode in ("mip", "minip"):
-            rgba, value, samples = _extreme_chunk(array, classify, rays, cells, settings)
-        elif settings.mode == "average":
-            rgba, value, samples = _average_chunk(array, classify, rays, cells)
-        else:
-            rgba, value, samples = _iso_chunk(array, texture_to_world, classify, rays, cells, flat_dirs[idx], settings)
-        out[idx], scalar[idx] = rgba, value
-        info.samples += samples
+    info = RenderInfo(mode=settings.mode)
+    if settings.mode == "composite":
+        info.tolerance = settings.tolerance
+    # A ray has up to one cell interval per plane of voxel centres: size the chunks to the memory budget.
+    per_ray = (sum(array.shape) + 2) * (_SLOT_BYTES + _INTERVAL_BYTES)
+    chunk = max(1, min(settings.chunk_rays, int(settings.memory_mb * 2**20 // per_ray)))
+    for b0 in range(0, len(flat_origins), _RAY_BLOCK):  # rays in blocks: working memory independent of their number
+        block = slice(b0, b0 + _RAY_BLOCK)
+        o_tex, d_tex, t_start, t_end, hit = _texture_rays(flat_origins[block], flat_dirs[block], texture_to_world)
+        info.rays_hit += int(hit.sum())
+        hit_index = np.nonzero(hit)[0]
+        for c0 in range(0, len(hit_index), chunk):
+            idx = hit_index[c0 : c0 + chunk]
+            rays = _Rays(o_tex[idx], d_tex[idx], t_start[idx], t_end[idx])
+            cells = _cell_intervals(array.shape, rays)
+            if settings.mode == "composite":
+                rgba, work, change, error, samples = _composite_chunk(array, classify, rays, cells, settings)
+                value = np.zeros(len(idx))
+                info.substeps = max(info.substeps, work.substeps)
+                info.pieces += work.pieces
+                info.evaluations += work.evaluations
+                info.max_change = max(info.max_change, change)
+                info.error_estimate = max(info.error_estimate, error)
+                info.converged &= bool(error <= settings.tolerance)
+            elif settings.mode in ("mip", "minip"):
+                rgba, value, samples = _extreme_chunk(array, classify, rays, cells, settings)
+            elif settings.mode == "average":
+                rgba, value, samples = _average_chunk(array, classify, rays, cells)
+            else:
+                rgba, value, samples = _iso_chunk(array, texture_to_world, classify, rays, cells,
+                                                  flat_dirs[block][idx], settings)
+            out[b0 + idx], scalar[b0 + idx] = rgba, value
+            info.samples += samples
     info.scalar = scalar.reshape(shape)
     return out.reshape(shape + (4,)), info
 
@@ -577,8 +965,33 @@ def render_reference(array, texture_to_world, classify, view, projection, width,
     >>> img[..., 3].tolist(), info.scalar.round(12).tolist()
     ([[1.0, 1.0]], [[3.0, 4.0]])
     """
-    origins, dirs = pixel_rays(view, projection, width, height)
-    return render_rays_reference(array, texture_to_world, classify, origins, dirs, settings, **overrides)
+    settings = _settings(settings, overrides)
+    band = max(1, _RAY_BLOCK // max(int(width), 1))
+    image, parts = None, []
+    for r0 in range(0, int(height), band):  # rows in bands: the rays of a large image are never all held
+        rows = slice(r0, min(r0 + band, int(height)))
+        origins, dirs = pixel_rays(view, projection, width, height, rows=rows)
+        rgba, part = render_rays_reference(array, texture_to_world, classify, origins, dirs, settings)
+        if image is None:
+            image = np.zeros((int(height), int(width), 4))
+        image[rows] = rgba
+        parts.append(part)
+    if image is None:
+        image = np.zeros((0, int(width), 4))
+    return image, _merged_info(parts, settings, (int(height), int(width)))
+
+
+def _merged_info(parts, settings, shape):
+    info = RenderInfo(mode=settings.mode, tolerance=settings.tolerance if settings.mode == "composite" else 0.0)
+    for part in parts:
+        info.substeps = max(info.substeps, part.substeps)
+        info.converged &= part.converged
+        info.max_change = max(info.max_change, part.max_change)
+        info.error_estimate = max(info.error_estimate, part.error_estimate)
+        for name in ("rays_hit", "samples", "pieces", "evaluations"):
+            setattr(info, name, getattr(info, name) + getattr(part, name))
+    info.scalar = np.concatenate([p.scalar for p in parts], axis=0) if parts else np.zeros(shape)
+    return info
 
 
 def _segment_edges(t_start, t_end, dt, jitter):
@@ -602,7 +1015,8 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     jitter : float or array_like
         Offset ``j`` in ``[0, 1)`` of the first boundary, per ray (broadcast to the rays' shape).
     table : PreintegrationTable, optional
-        Pre-integrate with this table (built for ``dt``) instead of plain midpoint sampling.
+        Pre-integrate with this table (``core.preintegration``: any step) instead of plain midpoint sampling:
+        each segment from its front, midpoint and back values, as the shader does.
 
     Returns
     -------
@@ -621,8 +1035,6 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive finite length, got {dt}")
-    if table is not None and not np.isclose(table.dt, dt, rtol=1e-12, atol=0.0):
-        raise ValueError(f"the pre-integration table was built for dt={table.dt}, not dt={dt}; rebuild it")
     array = np.asarray(array, dtype=np.float64)
     origins = np.asarray(origins, dtype=np.float64)
     shape = origins.shape[:-1]
@@ -651,9 +1063,10 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
         else:
             front = _sample_values(array, rays, local, edges[:, :-1])
             back = _sample_values(array, rays, local, edges[:, 1:])
-            rgb, tau = preintegrated_lookup(table, front, back)
-            opacity = segment_opacity(tau * (length / dt))
-            info.samples += 2 * int(np.count_nonzero(length))
+            middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
+            rgb, tau = segment_integral(table, front, middle, back, length)
+            opacity = segment_opacity(tau)
+            info.samples += 3 * int(np.count_nonzero(length))
         info.segments += int(np.count_nonzero(length))
         out[idx] = composite_front_to_back(rgb * opacity[..., None], opacity)
     return out.reshape(shape + (4,)), info

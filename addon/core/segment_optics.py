@@ -3,7 +3,7 @@
 Pure numpy, no ``bpy``. The float64 functions are the reference; the ``_f32`` functions emulate
 the GLSL shader formula of ``docs/CONVENTIONS.md`` operation by operation in float32, so the
 guards (Taylor series for faint media, clamp for opaque media, accumulate form of the
-transmittance) can be tested on the CPU.
+transmittance, two-level sums) can be tested on the CPU.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "COMPOSITE_BLOCK",
     "OPTICAL_DEPTH_CLAMP",
     "TAYLOR_LIMIT",
     "composite_front_to_back",
@@ -22,6 +23,9 @@ __all__ = [
 
 #: Largest optical depth per segment: exp(-80) is below float32 resolution of 1, so A is 1.
 OPTICAL_DEPTH_CLAMP = 80.0
+#: Segments the shader sums in one block before folding it into the total (``COMPOSITE_BLOCK`` in
+#: gpu_shaders/composite_lib.glsl; a test checks they agree).
+COMPOSITE_BLOCK = 64
 #: Below this optical depth the shader uses the Taylor series; its truncation error there is
 #: x^3 / 24 relative (1.1e-6), and ``1 - exp(-x)`` above it loses at most ~2e-6 to cancellation.
 TAYLOR_LIMIT = 0.03
@@ -112,7 +116,7 @@ def naive_opacity_f32(alpha, ratio):
     return (f(1.0) - np.power(f(1.0) - alpha, np.asarray(ratio, dtype=f))).astype(f)
 
 
-def _composite(colors, opacities, dtype):
+def _composite(colors, opacities, dtype, block=None):
     colors = np.asarray(colors, dtype=dtype)
     opacities = np.asarray(opacities, dtype=dtype)
     if colors.shape[:-1] != opacities.shape or colors.shape[-1] != 3:
@@ -123,13 +127,27 @@ def _composite(colors, opacities, dtype):
     acc_c = np.zeros(c.shape[1:], dtype=dtype)
     acc_a = np.zeros(a.shape[1:], dtype=dtype)
     one = dtype(1.0)
-    for c_i, a_i in zip(c, a):
-        # Accumulate A rather than multiply T = prod(1 - A): the product is stuck at 1 in float32
-        # when every 1 - A_i rounds to 1 (tiny steps), the sum is not.
-        remaining = one - acc_a
-        acc_c += remaining[..., None] * c_i
-        acc_a += remaining * a_i
-    return np.concatenate([acc_c, acc_a[..., None]], axis=-1)
+    if not block:
+        for c_i, a_i in zip(c, a):
+            # Accumulate A rather than multiply T = prod(1 - A): the product is stuck at 1 in float32
+            # when every 1 - A_i rounds to 1 (tiny steps), the sum is not.
+            remaining = one - acc_a
+            acc_c += remaining[..., None] * c_i
+            acc_a += remaining * a_i
+        return np.concatenate([acc_c, acc_a[..., None]], axis=-1)
+    # Two levels, as the shader (gpu_shaders/composite_lib.glsl): a block of at most `block`
+    # segments in a plain sum, folded into the total; `remaining` is 1 - total A at the last fold.
+    block_c, block_a = np.zeros_like(acc_c), np.zeros_like(acc_a)
+    remaining = np.ones_like(acc_a)
+    for k, (c_i, a_i) in enumerate(zip(c, a), start=1):
+        w = remaining - block_a
+        block_c += w[..., None] * c_i
+        block_a += w * a_i
+        if k % block == 0:
+            acc_c, acc_a = acc_c + block_c, acc_a + block_a
+            block_c, block_a = np.zeros_like(acc_c), np.zeros_like(acc_a)
+            remaining = one - acc_a
+    return np.concatenate([acc_c + block_c, (acc_a + block_a)[..., None]], axis=-1)
 
 
 def composite_front_to_back(colors, opacities):
@@ -158,8 +176,15 @@ def composite_front_to_back(colors, opacities):
     return _composite(colors, opacities, np.float64)
 
 
-def composite_front_to_back_f32(colors, opacities):
-    """Float32 emulation of the shader's compositing loop (same formula as ``composite_front_to_back``).
+def composite_front_to_back_f32(colors, opacities, block=COMPOSITE_BLOCK):
+    """Float32 emulation of the shader's compositing loop (``composite_front_to_back`` in float32).
+
+    ``block`` (the shader's ``COMPOSITE_BLOCK``) sums in two levels like ``gpu_shaders/composite_lib.glsl``:
+    each segment adds ``w C_i``, ``w A_i`` with ``w = remaining - A_block`` into a block, which is folded into
+    the total every ``block`` segments (``remaining = 1 - A_total`` after each fold); the result is
+    total + block. ``block=None`` is the single plain sum, which drifts by up to ~1e-3 (relative) over
+    65,000 faint segments (the shader folds every ``block`` loop steps, jumps over empty space included;
+    without jumps that is every ``block`` segments, as here).
 
     Examples
     --------
@@ -167,4 +192,4 @@ def composite_front_to_back_f32(colors, opacities):
     >>> rgba.dtype, rgba.tolist()
     (dtype('float32'), [0.5, 0.125, 0.0, 0.75])
     """
-    return _composite(colors, opacities, np.float32)
+    return _composite(colors, opacities, np.float32, block)

@@ -242,9 +242,6 @@ def test_stepped_validates_arguments():
         render_rays_stepped(*args, dt=0.0)
     with pytest.raises(ValueError, match="jitter"):
         render_rays_stepped(*args, dt=0.1, jitter=1.0)
-    table = build_preintegration_table(np.ones((4, 3)), np.ones(4), dt=0.2)
-    with pytest.raises(ValueError, match="rebuild"):
-        render_rays_stepped(*args, dt=0.1, table=table)
 
 
 def test_stepped_image_matches_ray_version_with_per_pixel_jitter():
@@ -298,10 +295,8 @@ def test_preintegration_is_second_order_on_smooth_nonlinear_field():
     ref, info = render_rays_reference(*args, tolerance=1e-10, max_substeps=1024)
     assert info.converged
     steps = 2.0 ** -np.arange(-1, 5)
-    pre = [
-        np.abs(render_rays_stepped(*args, dt, table=build_preintegration_table(lut_rgb, lut_kappa, dt))[0] - ref).max()
-        for dt in steps
-    ]
+    table = build_preintegration_table(lut_rgb, lut_kappa)  # one table for every step
+    pre = [np.abs(render_rays_stepped(*args, dt, table=table)[0] - ref).max() for dt in steps]
     plain = [np.abs(render_rays_stepped(*args, dt)[0] - ref).max() for dt in steps]
     assert abs(_slope(steps, pre) - 2.0) < 0.3
     # Midpoint sampling is second order too on a smooth TF; pre-integration's edge is sharp TFs
@@ -309,10 +304,11 @@ def test_preintegration_is_second_order_on_smooth_nonlinear_field():
     assert _slope(steps, plain) > 1.8
 
 
-def test_preintegration_on_piecewise_linear_field_is_exact_up_to_table_error():
+def test_preintegration_on_piecewise_linear_field_leaves_only_the_emission_order():
     # On the ramp a segment's scalar is exactly linear, except across the clamp kinks at the first and
-    # last voxel centre (x = 0 and x = 15) and in partial segments (C / A of a full dt segment). Rays
-    # along x with boundaries on the kinks leave only the table's bilinear lookup as error.
+    # last voxel centre (x = 0 and x = 15). Rays along x with boundaries on the kinks leave only the
+    # pre-integration's one approximation: Chat is weighted without the attenuation inside a quarter segment
+    # (an O(dt^2) error, far below the midpoint rule's on this nonlinear TF).
     scene = analytic.ramp_scene(shape=(2, 2, 16))  # box x in [-0.5, 15.5], ray enters at t = 1
     values = np.linspace(0.0, 1.0, 256)
     lut_rgb, lut_kappa = _smooth_tf(values)
@@ -322,8 +318,8 @@ def test_preintegration_on_piecewise_linear_field_is_exact_up_to_table_error():
         scene.array, scene.texture_to_world, _smooth_tf, origins, dirs, tolerance=1e-11, max_substeps=256
     )
     for dt, jitter in ((0.5, 0.0), (1.5, 1.0 / 3.0)):  # boundaries at x = 0, ..., 15
-        table = build_preintegration_table(lut_rgb, lut_kappa, dt)
+        table = build_preintegration_table(lut_rgb, lut_kappa)
         args = (scene.array, scene.texture_to_world, _smooth_tf, origins, dirs, dt, jitter)
         pre, _ = render_rays_stepped(*args, table=table)
         plain, _ = render_rays_stepped(*args)
-        assert np.abs(pre - ref).max() < 1e-5 < np.abs(plain - ref).max() / 100
+        assert np.abs(pre - ref).max() < np.abs(plain - ref).max() / 10
