@@ -12,10 +12,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..addon.core.choices import RENDER_MODES
+from ..addon.core.choices import EVALUATED_MODES, RENDER_MODES
 
-__all__ = ["MODES", "MODE_FEATURES", "shader_key", "fragment_source", "link_fragment", "create_info", "get_shader",
-           "free_shaders", "compiled_variants"]
+__all__ = ["MODES", "MODE_FEATURES", "CELL_MODES", "shader_key", "fragment_source", "link_fragment", "create_info",
+           "get_shader", "free_shaders", "compiled_variants"]
 
 _DIR = Path(__file__).resolve().parent
 _LIBS = ("ray_lib.glsl", "classify_lib.glsl", "composite_lib.glsl", "shading_lib.glsl", "march_common.glsl")
@@ -27,6 +27,12 @@ MODES["fetch_only"] = "march_fetch.glsl"  # benchmark: the practical fetch limit
 #: Optional features per mode.
 _ALL_MODES = frozenset({"scene_depth"})  # rays end at opaque geometry (viewport overlay)
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
+#: Modes that walk the cells of the trilinear field (cell_lib.glsl): exact by default, or "sampled"
+#: (the values at the samples only: core/choices.py EVALUATIONS).
+CELL_MODES = EVALUATED_MODES
+for _mode in CELL_MODES:
+    MODE_FEATURES[_mode] = _ALL_MODES | {"sampled"}
+_MODE_LIBS = {mode: ("cell_lib.glsl",) for mode in CELL_MODES}
 MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading", "gradient_opacity", "bricked",
                                           "proxy_start"}
 _FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl",
@@ -62,12 +68,13 @@ def glsl_source(name: str) -> str:
     return (_DIR / name).read_text(encoding="utf-8")
 
 
-def link_fragment(features, march_name: str, march_text: str) -> str:
-    """A fragment stage: libraries, feature libraries, one mode's phases, the march loop and main.
+def link_fragment(features, march_name: str, march_text: str, mode_libs=()) -> str:
+    """A fragment stage: libraries, the mode's own libraries, feature libraries, one mode's phases, the march
+    loop and main.
 
     Also links the benchmark-only modes of tools/bench, which are not in this folder.
     """
-    names = list(_LIBS) + [_FEATURE_LIBS[f] for f in features if f in _FEATURE_LIBS]
+    names = list(_LIBS) + list(mode_libs) + [_FEATURE_LIBS[f] for f in features if f in _FEATURE_LIBS]
     parts = [(name, glsl_source(name)) for name in names] + [(march_name, march_text), (_LOOP, glsl_source(_LOOP))]
     return "\n".join(f"/* ---- {name} ---- */\n{text}" for name, text in parts)
 
@@ -75,7 +82,7 @@ def link_fragment(features, march_name: str, march_text: str) -> str:
 def fragment_source(key: tuple) -> str:
     """The fragment stage of a variant."""
     mode, features = key
-    return link_fragment(features, MODES[mode], glsl_source(MODES[mode]))
+    return link_fragment(features, MODES[mode], glsl_source(MODES[mode]), _MODE_LIBS.get(mode, ()))
 
 
 def hardware_filtering() -> bool:

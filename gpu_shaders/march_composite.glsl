@@ -4,13 +4,19 @@
  * march_segment: classify the segment (plain: at its midpoint), composite it; STEP_JUMPED over an empty macro cell,
  *   STEP_DONE at the early-termination opacity. m.depth = front of the segment where the
  *   opacity first reaches the depth threshold.
- * march_end: nothing (the result is accumulated in m).
- * Variants: VOLRAY_PREINTEGRATED (table over front/back values), VOLRAY_SKIPPING (with
+ * march_end: the last fold of the two-level sums (composite_lib.glsl) into m.acc.
+ * Variants: VOLRAY_PREINTEGRATED (each segment from its front, midpoint and back values over the
+ * full LUT: preint_lib.glsl), VOLRAY_SKIPPING (with
  * VOLRAY_PROXY_START), VOLRAY_SHADING, VOLRAY_GRADIENT_OPACITY, VOLRAY_BRICKED. */
 
 struct MarchState {
   float value_front;    /* the segment's front value, kept only when pre-integrating */
   float occupied_until; /* skipping: the current occupied macro cell ends here */
+  vec4 block;           /* segments not yet folded into m.acc (composite_lib.glsl) */
+  float remaining;      /* transmittance in front of the block: 1 - m.acc.a */
+#ifdef VOLRAY_PREINTEGRATED
+  TfPoint front_point;  /* the front value's place in the pre-integration table */
+#endif
 };
 
 /* segment_jump, with the new front's value where pre-integration needs it. */
@@ -21,6 +27,7 @@ bool jump_to_boundary(Ray ray, int k_front, inout Segment seg, inout MarchState 
   }
 #ifdef VOLRAY_PREINTEGRATED
   state.value_front = sample_volume(ray_point(ray, seg.front));
+  state.front_point = tf_point(state.value_front);
 #endif
   return true;
 }
@@ -29,8 +36,11 @@ bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m
 {
   state.value_front = 0.0;
   state.occupied_until = -1.0;
+  state.block = vec4(0.0);
+  state.remaining = 1.0;
 #ifdef VOLRAY_PREINTEGRATED
   state.value_front = sample_volume(ray_point(ray, seg.front));
+  state.front_point = tf_point(state.value_front);
 #endif
 #ifdef VOLRAY_BRICKED
   /* This brick integrates exactly the segments whose front lies in the cells it owns, on the
@@ -89,10 +99,11 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
    * partial first and last segments use their own midpoints), and so does the gradient. */
   float t_mid = 0.5 * (seg.front + seg.back);
 #ifdef VOLRAY_PREINTEGRATED
+  float value_mid = sample_volume(ray_point(ray, t_mid));
   float value_back = sample_volume(ray_point(ray, seg.back));
-  vec4 tau_chat = preintegrated_segment(state.value_front, value_back);
-  float optical_depth = tau_chat.a * (len / seg.dt);
-  vec3 chat = tau_chat.rgb;
+  vec4 chat_tau = preintegrated_segment(state.front_point, state.value_front, value_mid, value_back, len);
+  float optical_depth = chat_tau.a;
+  vec3 chat = chat_tau.rgb;
   state.value_front = value_back;
 #else
   vec4 tf = classify(sample_volume(ray_point(ray, t_mid)));
@@ -111,13 +122,18 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
 #  endif
   }
 #endif
-  composite_front_to_back(m.acc, chat, segment_opacity(optical_depth));
-  if (m.depth < 0.0 && m.acc.a >= params.frame.w) {
+  composite_front_to_back(state.remaining, state.block, chat, segment_opacity(optical_depth));
+  if ((seg.steps & (COMPOSITE_BLOCK - 1)) == 0) { /* steps count jumps too: at most 64 segments a block */
+    composite_fold(m.acc, state.block, state.remaining);
+  }
+  float opacity = m.acc.a + state.block.a;
+  if (m.depth < 0.0 && opacity >= params.frame.w) {
     m.depth = seg.front;
   }
-  return (m.acc.a >= params.march.z) ? STEP_DONE : STEP_NEXT;
+  return (opacity >= params.march.z) ? STEP_DONE : STEP_NEXT;
 }
 
 void march_end(Ray ray, Segment seg, MarchState state, inout March m)
 {
+  composite_fold(m.acc, state.block, state.remaining);
 }

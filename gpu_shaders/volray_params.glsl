@@ -10,11 +10,12 @@ struct VolrayParams {
   vec4 dir_dx;
   vec4 dir_dy;
   mat4 world_to_texture; /* inverse(texture_to_world): affine, maps into the [0, 1]^3 box */
-  vec4 value_map;   /* x: scale, y: offset (data = stored * scale + offset), z: LUT size */
-  vec4 lut_map;     /* x: lo, y: 1 / (hi - lo) (width floored on the CPU), z: pre-integration size */
+  vec4 value_map;   /* x: scale, y: offset of the shader's value from the stored texel (pack_params: 1, 0, so
+                     * values are in stored units: data = stored * plan scale + plan offset), z: LUT size */
+  vec4 lut_map;     /* x: lo, y: 1 / (hi - lo) (stored units; width floored on the CPU), z: pre-integration size */
   vec4 march;       /* x: dt (world units), y: jitter on (0/1), z: early termination, w: max steps */
   vec4 frame;       /* x: width, y: height, z: jitter seed, w: depth opacity threshold */
-  vec4 mode_params; /* x: isovalue (data units), y: ambient share of shading, z: zero-gradient floor,
+  vec4 mode_params; /* x: isovalue (stored units), y: ambient share of shading, z: zero-gradient floor,
                      * w: largest gradient magnitude of the gradient-opacity table */
   vec4 macro;       /* xyz: macro-cell size in voxels, w: unused */
   mat4 ndc_to_world; /* inverse(projection * view): only the scene-depth feature uses it */

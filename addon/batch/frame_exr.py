@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.camera import matrix_text, parse_matrix
 from ..io.exr import write_exr
 
-__all__ = ["EXR_CHANNELS", "exr_metadata", "write_frame_exr"]
+__all__ = ["EXR_CHANNELS", "exr_metadata", "matrix_text", "parse_matrix", "write_frame_exr"]
 
 #: Channel names of VolRay's batch EXR.
 EXR_CHANNELS = ("R", "G", "B", "A", "Z", "samples")

@@ -18,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.choices import EVALUATED_MODES
 from ..core.version import volray_version
 from ..io import tf_json
 from .args import parse_camera
 from .cameras import camera_for_frame
-from .frame_exr import exr_metadata, write_frame_exr
+from .frame_exr import exr_metadata, matrix_text, write_frame_exr
 from .frames import atomic_write
 from .job import BatchJob, InputError, expose_openvdb
 from .progress import FrameRecord
@@ -96,8 +97,10 @@ class FrameRenderer:
         except (OSError, ValueError) as exc:
             raise InputError(f"cannot read {first}: {exc}") from None
         self.obj.volray.mode = self.job.mode
-        self.obj.volray.isovalue = self.job.isovalue
+        objects.set_isovalue(self.obj, self.job.isovalue)  # full precision: offset data (int32 near 2^30)
+        self.obj.volray.evaluation = self.job.evaluation
         scene.volray.step_voxels = self.job.step
+        scene.volray.early_termination = self.job.early_termination
         scene.volray.jitter = self.job.jitter
         if self.job.seed:
             scene[engine.SEED_PROPERTY] = int(self.job.seed)
@@ -200,8 +203,28 @@ class FrameRenderer:
         record.samples = int(stats.get("samples", 0))
         passes = dict(last.passes)
         meta = {"step_world": repr(float(stats.get("step_world", 0.0))),
-                "samples_total": record.samples, "truncated_rays": int(stats.get("truncated_rays", 0))}
+                "samples_total": record.samples, "truncated_rays": int(stats.get("truncated_rays", 0)),
+                **self._march_metadata(stats, record),
+                # The matrices the engine ray-cast with (its camera at this frame, exactly).
+                "view_matrix": matrix_text(stats["view_matrix"]),
+                "projection_matrix": matrix_text(stats["projection_matrix"])}
         return passes, meta
+
+    def _march_metadata(self, stats: dict, record) -> dict:
+        """What the engine marched with (the float32 properties' values, not the ones asked for), and notes for the
+        log where that changes the image: a step other than --step, rays cut short by the cap on segments."""
+        used = float(stats.get("step_voxels", self.job.step))
+        threshold = float(stats.get("early_termination", self.job.early_termination))
+        cap, truncated = int(stats.get("max_steps", 0)), int(stats.get("truncated_rays", 0))
+        notes = []
+        if abs(used - self.job.step) > 1e-6 * self.job.step:  # more than float32 rounding: a clamp
+            notes.append(f"step {used:g} voxel used, not {self.job.step:g}")
+        if truncated:
+            notes.append(f"{truncated} rays cut short at {cap} segments per ray")
+        record.notes = "; ".join(notes)
+        return {"step_voxels_used": repr(used), "max_steps_per_ray": cap, "early_termination": repr(threshold),
+                "early_termination_bias_bound": repr(max(1.0 - threshold, 0.0)),
+                "notes": record.notes}
 
     def _render_reference(self, bpy, record, path):
         from ..blender import engine, scene_volumes
@@ -214,7 +237,7 @@ class FrameRenderer:
         view, projection = engine.camera_matrices(depsgraph, self.scene.camera, width, height)
         volume = _cached_volume(path, self.job.read_options)
         matrix_world = np.array([list(r) for r in self.obj.matrix_world], dtype=np.float64)
-        texture_to_world = matrix_world @ volume.texture_to_object
+        texture_to_world = self._texture_to_world(path)
         voxel = scene_volumes.world_voxel_length(matrix_world, volume.index_to_object)
         # The GPU's own table: same bake, looked up in float64 (Lut.lookup is the texture lookup).
         lut = tf_json.from_json(self.job.tf_json).bake(voxel_size=voxel)
@@ -241,8 +264,19 @@ class FrameRenderer:
         meta = {"samples_total": record.samples, "depth": depth_note,
                 "samples_channel": "zero: the reference engine counts samples per frame (samples_total), "
                                    "not per pixel",
-                "reference_converged": bool(info.converged), "reference_substeps": int(info.substeps)}
+                "reference_converged": bool(info.converged), "reference_substeps": int(info.substeps),
+                "reference_error_estimate": repr(float(info.error_estimate)),
+                "reference_tolerance": repr(float(info.tolerance)),
+                "early_termination": "off (the reference integrates every ray to its end)",
+                "early_termination_bias_bound": "0.0",
+                "view_matrix": matrix_text(view), "projection_matrix": matrix_text(projection)}
         return passes, meta
+
+    def _texture_to_world(self, path: str) -> np.ndarray:
+        """The volume's texture box in the world (float64), as the engine and the reference place it."""
+        volume = _cached_volume(path, self.job.read_options)
+        matrix_world = np.array([list(r) for r in self.obj.matrix_world], dtype=np.float64)
+        return matrix_world @ volume.texture_to_object
 
     def _metadata(self, frame: int, path: str) -> dict:
         import bpy
@@ -251,10 +285,12 @@ class FrameRenderer:
                 "mode": self.job.mode, "tf_hash": self.job.tf_hash, "tf": self.job.tf_json,
                 "step_voxels": repr(self.job.step), "frame": frame, "source": Path(path).name,
                 "isovalue": repr(self.job.isovalue) if self.job.mode == "iso" else "",
+                "evaluation": self.job.evaluation if self.job.mode in EVALUATED_MODES else "",
                 "camera": self.job.camera or f"from {Path(self.job.camera_from).name}",
                 "jitter": f"seed {frame + self.job.seed}" if self.job.jitter and self.job.engine == "gpu" else "off",
                 "premultiplied": "yes", "color_space": "linear Rec.709 (scene linear)",
-                "depth_unit": "world units along the camera axis; 1e10 where no hit"}
+                "depth_unit": "world units along the camera axis; 1e10 where no hit",
+                "texture_to_world": matrix_text(self._texture_to_world(path))}
 
     def _save_png(self, bpy, tmp: Path, passes):
         if self.job.engine == "gpu":

@@ -19,7 +19,7 @@ from .args import BatchUsageError
 from .cameras import box_corners
 from .frames import has_frame_number, output_path
 
-__all__ = ["BatchJob", "InputError", "expose_openvdb", "frame_error_message", "plan_job"]
+__all__ = ["BatchJob", "InputError", "early_termination_text", "expose_openvdb", "frame_error_message", "plan_job"]
 
 
 class InputError(RuntimeError):
@@ -57,6 +57,8 @@ class BatchJob:
     jitter: bool
     seed: int
     box_corners: list = field(default_factory=list)
+    evaluation: str = "exact"  # mip, minip, average, iso: core/choices.py EVALUATIONS
+    early_termination: float = 1.0 - 1e-6  # args.BATCH_EARLY_TERMINATION; 1 is off
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -83,6 +85,19 @@ class BatchJob:
 
     def preview(self, frame: int) -> Path:
         return self.output(frame).with_suffix(".png")
+
+
+def early_termination_text(job: BatchJob) -> str:
+    """How the job's rays stop early, for the log line.
+
+    >>> job = BatchJob("v.nhdr", {}, None, "{}", "ab", "composite", 0.5, 0.5, 48, 40, "iso", None, 1, [1],
+    ...                "f.exr", False, False, "gpu", True, 0, early_termination=0.99)
+    >>> early_termination_text(job)
+    'early termination 0.99 (colour lost <= 0.01)'
+    """
+    if job.engine != "gpu" or job.early_termination >= 1.0:
+        return "no early termination"
+    return f"early termination {job.early_termination:g} (colour lost <= {1.0 - job.early_termination:.2g})"
 
 
 def frame_error_message(exc: BaseException) -> str:
@@ -124,6 +139,8 @@ def _read_options(args, path: Path) -> dict:
                                    ("header_bytes", args.header_bytes), ("byte_order", args.byte_order))
                  if v is not None}
         hints = raw.parse_raw_filename(path.name)
+        if args.dtype is None and hints.ambiguity:
+            raise BatchUsageError(hints.ambiguity)
         if (args.shape is None and hints.shape is None) or (args.dtype is None and hints.dtype is None):
             raise BatchUsageError(
                 f"{path.name} is a raw file: give --shape X,Y,Z and --dtype T (or name it like "
@@ -269,4 +286,5 @@ def plan_job(args) -> BatchJob:
         camera_from=str(Path(args.camera_from).absolute()) if args.camera_from else None,
         base_frame=sequence["frames"][0] if sequence is not None else 1, frames=frames,
         out=str(Path(args.out).absolute()), png=args.png, half=args.half, engine=args.engine, jitter=args.jitter,
-        seed=args.seed, box_corners=corners)
+        seed=args.seed, box_corners=corners, evaluation=getattr(args, "evaluation", "exact"),
+        early_termination=float(args.early_termination))

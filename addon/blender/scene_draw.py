@@ -28,9 +28,21 @@ def draw_scene_items(depsgraph, view, projection, width, height, viewport: bool,
         items = draw_items.with_scene_depth(items, scene_depth)
     march = scene_volumes.march_settings(scene, step_world, viewport)
     march = with_seed_offset(march, scene)
-    frame = raycast.render_frame(items, view, projection, width, height, march)
-    frame.stats.update(step_world=step_world, volumes=len(items), warnings=list(session.current().scene_warnings))
+    frame = raycast.render_frame(items, view, projection, width, height, march, cache=session.current().frame_cache())
+    frame.stats.update(step_world=step_world, volumes=len(items), warnings=list(session.current().scene_warnings),
+                       storage=storage_summary(items), **scene_volumes.march_stats(scene, march))
     return frame
+
+
+def storage_summary(items) -> list:
+    """How each drawn texture holds its values (format, map, error in data units: ``StoragePlan.describe``)."""
+    seen = []
+    for item in items:
+        plan = getattr(item.volume, "plan", None) if item.volume is not None else None
+        text = plan.describe() if plan is not None else None
+        if text and text not in seen:
+            seen.append(text)
+    return seen
 
 
 def jitter_seed(scene) -> int:

@@ -6,6 +6,9 @@ in reverse order, and frees every cached resource), so a register/unregister cyc
 found it. What it holds:
 
 * ``resources``: the ``ResourceCache`` of GPU textures and tables, with its ``DataCache`` of arrays;
+* ``frames``: the ``FrameCache`` of what drawing re-uses from frame to frame (render targets, uniform blocks),
+  one for the main thread (viewport, background renders) and one for a render job's thread (F12 in the UI),
+  which may draw while the viewport does (see :meth:`Session.frame_cache`);
 * ``last_render``: statistics, errors and (with ``capture_passes``) the passes of the last final render;
 * ``scene_warnings``: the warnings of the last scene drawn (a volume drawn downsampled ...);
 * ``tf_evaluations``: the TF node trees' evaluation cache and counters;
@@ -23,6 +26,7 @@ from dataclasses import dataclass, field
 
 import bpy
 
+from ..render.raycast import FrameCache
 from ..render.resource_cache import ResourceCache
 
 __all__ = ["Session", "LastRender", "TreeEvaluations", "HistogramPictures", "Handlers", "current"]
@@ -163,6 +167,7 @@ class Session:
 
     def __init__(self):
         self.resources = ResourceCache()
+        self.frames = {"main": FrameCache(), "job": FrameCache()}
         self.last_render = LastRender()
         #: Batch rendering sets this to get the last frame's passes as arrays in ``last_render.passes``.
         self.capture_passes = False
@@ -198,9 +203,18 @@ class Session:
         self.capture_passes = False
         self.is_open = False
 
+    def frame_cache(self) -> FrameCache:
+        """The frame cache of the calling thread: the main thread's, or the render job's (Blender runs one
+        render job at a time, on a thread of its own, while the main thread may draw viewports)."""
+        import threading
+
+        return self.frames["main" if threading.current_thread() is threading.main_thread() else "job"]
+
     def forget_file(self) -> None:
         """Drop everything that belongs to the open file (a file is about to load, or the session ends)."""
         self.resources.free_all()
+        for cache in self.frames.values():
+            cache.clear()
         self.tf_evaluations.clear()
         self.histograms.clear()
         self.scene_warnings.clear()
@@ -216,6 +230,8 @@ def _exit_handler(session: Session):
 
     def _on_exit_pre(*_args):
         session.resources.release_at_exit()
+        for cache in session.frames.values():
+            cache.clear()
 
     return _on_exit_pre
 

@@ -20,9 +20,6 @@ from .textures import GpuLut, GpuVolume
 __all__ = ["DrawItem", "Limits", "prepare_items", "make_draw_item", "make_bricked_items", "bake_tables",
            "preintegration_table", "bake_gradient_table", "with_scene_depth", "camera_distance"]
 
-#: Pre-integration table size: the table is N^2 RGBA32F (256: 1 MiB) and bilinear, so its
-#: error is second order in the value spacing; see tests/render/test_gpu_modes.py.
-PREINTEGRATION_SIZE = 256
 MACRO_CELL = 8
 GRADIENT_TABLE_SIZE = 256
 
@@ -78,19 +75,18 @@ def bake_gradient_table(tf, size: int = GRADIENT_TABLE_SIZE):
     return factors.astype(np.float32), g_max
 
 
-def preintegration_table(tf, voxel_size: float, step_world: float, size: int = PREINTEGRATION_SIZE):
-    """The pre-integration table of a TF for one step, over the LUT's domain."""
+def preintegration_table(lut):
+    """The pre-integration table of a baked LUT (``core.preintegration``): its prefix integrals, at the LUT's
+    own resolution and for any step (a step change rebuilds nothing)."""
     from ..core.preintegration import build_preintegration_table
 
-    small = tf.bake(size=size, voxel_size=voxel_size)
-    return build_preintegration_table(small.table[:, :3].astype(np.float64), small.table[:, 3].astype(np.float64),
-                                      step_world, lo=small.domain[0], hi=small.domain[1])
+    return build_preintegration_table(lut.table[:, :3], lut.table[:, 3], lo=lut.domain[0], hi=lut.domain[1])
 
 
-def bake_tables(tf, voxel_size: float, step_world: float, features=(), preint_size: int = PREINTEGRATION_SIZE):
-    """CPU tables a variant needs: the LUT always, the pre-integration table when asked for."""
+def bake_tables(tf, voxel_size: float, features=()):
+    """CPU tables a variant needs: the LUT always, the pre-integration table (of that LUT) when asked for."""
     lut = tf.bake(voxel_size=voxel_size)
-    table = preintegration_table(tf, voxel_size, step_world, preint_size) if "preintegrated" in features else None
+    table = preintegration_table(lut) if "preintegrated" in features else None
     return lut, table
 
 
@@ -125,7 +121,7 @@ def prepare_items(array, texture_to_world, tf, *, step_world: float, voxel_size:
     item = DrawItem(None, resources.gpu_lut(tf_key, lambda: lut), np.asarray(texture_to_world, np.float64), mode,
                     features, isovalue=isovalue, macro_cell=MACRO_CELL, volume_size=array.shape[::-1])
     if "preintegrated" in features:
-        _add_preintegration(item, tf, tf_key, voxel_size, step_world, resources)
+        _add_preintegration(item, lut, tf_key, resources)
     if "gradient_opacity" in features:
         factors, item.gradient_max = resources.cached("gradient_table", tf_key, lambda: bake_gradient_table(tf))
         item.gradient_table = resources.cached("gradient_gpu", tf_key,
@@ -136,11 +132,10 @@ def prepare_items(array, texture_to_world, tf, *, step_world: float, voxel_size:
                          warnings, name)
 
 
-def _add_preintegration(item, tf, tf_key, voxel_size, step_world, resources):
-    size = PREINTEGRATION_SIZE
-    item.preintegration = resources.cached(
-        "preintegration", (tf_key, step_world, size),
-        lambda: textures.upload_preintegration(preintegration_table(tf, voxel_size, step_world, size)))
+def _add_preintegration(item, lut, tf_key, resources):
+    """The LUT's prefix integrals as a texture: keyed by the TF alone (the table holds for every step)."""
+    item.preintegration = resources.cached("preintegration", tf_key,
+                                           lambda: textures.upload_preintegration(preintegration_table(lut)))
 
 
 def _add_skipping(item, array, lut, tf_key, data_key, resources):
@@ -162,17 +157,28 @@ def _add_skipping(item, array, lut, tf_key, data_key, resources):
 def _place_volume(array, item, data_key, step_voxels, view, projection, limits: Limits, resources, warnings,
                   name) -> list:
     """Put the voxels on the GPU as one texture, as bricks (composite), or downsampled (other modes)."""
-    from ..core.texture_formats import plan_storage
-
     limit, budget = limits.max_texture_size, limits.budget_bytes
-    nbytes = array.size * plan_storage(array.dtype).bytes_per_voxel
+    plan = _storage_plan(array, data_key, resources, warnings, name)
+    nbytes = array.size * plan.bytes_per_voxel
     fits_budget = budget is None or nbytes <= budget
     if max(array.shape) <= limit and fits_budget:
-        item.volume = resources.gpu_volume(data_key, array)
+        item.volume = resources.gpu_volume(data_key, array, plan)
         return [item]
     if item.mode != "composite":
         return [_downsampled(array, item, data_key, limits, resources, warnings, name)]
-    return _bricked(array, item, data_key, step_voxels, view, projection, limits, fits_budget, resources)
+    return _bricked(array, item, data_key, step_voxels, view, projection, limits, fits_budget, resources, plan)
+
+
+def _storage_plan(array, data_key, resources, warnings, name):
+    """How the voxels are stored (``core.texture_formats``: from their range, one streaming pass, cached by data
+    key); where the format cannot hold the data's precision, a warning says by how much."""
+    from ..core.texture_formats import plan_for_array
+
+    plan = (plan_for_array(array) if data_key is None
+            else resources.cached("storage_plan", data_key, lambda: plan_for_array(array)))
+    if plan.note and warnings is not None:
+        warnings.append(f"{name}: {plan.note}")
+    return plan
 
 
 def _downsampled(array, item, data_key, limits: Limits, resources, warnings, name):
@@ -188,19 +194,19 @@ def _downsampled(array, item, data_key, limits: Limits, resources, warnings, nam
                         f"budget ({budget_text}); {item.mode} mode draws it downsampled by {f} (composite mode "
                         f"draws it at full resolution in bricks)")
     small = resources.cached("downsampled", (data_key, f), lambda: downsample_mean(array, f))
-    item.volume = resources.gpu_volume((data_key, "downsampled", f), small)
+    item.volume = resources.gpu_volume((data_key, "downsampled", f), small)  # the plan of its own (averaged) values
     return item
 
 
-def _bricked(array, item, data_key, step_voxels, view, projection, limits: Limits, fits_budget, resources):
-    """Composite items, one per brick, ordered front to back; over the budget each brick is uploaded in turn."""
+def _bricked(array, item, data_key, step_voxels, view, projection, limits: Limits, fits_budget, resources, plan):
+    """Composite items, one per brick, ordered front to back; over the budget each brick is uploaded in turn.
+    Every brick is stored by the whole volume's ``plan``."""
     from ..core.bricking import brick_order_keys, brick_overlap, plan_bricks
-    from ..core.texture_formats import plan_storage
 
     limit, budget = limits.max_texture_size, limits.budget_bytes
     overlap = brick_overlap(step_voxels)
     resident = fits_budget and not limits.stream
-    bricks = plan_bricks(array.shape, plan_storage(array.dtype).bytes_per_voxel, limit,
+    bricks = plan_bricks(array.shape, plan.bytes_per_voxel, limit,
                          None if fits_budget else budget, overlap)
     view = np.eye(4) if view is None else view
     projection = np.eye(4) if projection is None else projection
@@ -213,9 +219,10 @@ def _bricked(array, item, data_key, step_voxels, view, projection, limits: Limit
                        sort_key=(distance, key))
         block = array[brick.slices()]
         if resident:
-            part.volume = resources.gpu_volume((data_key, "brick", limit, overlap, n), np.ascontiguousarray(block))
+            part.volume = resources.gpu_volume((data_key, "brick", limit, overlap, n), np.ascontiguousarray(block),
+                                               plan)
         else:  # over the budget: uploaded just before it is drawn, dropped after
-            part.volume, part.upload = None, (lambda b=block: textures.upload_volume(np.ascontiguousarray(b)))
+            part.volume, part.upload = None, (lambda b=block: textures.upload_volume(np.ascontiguousarray(b), plan))
         items.append(part)
     return items
 

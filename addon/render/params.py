@@ -13,7 +13,7 @@ import numpy as np
 
 from ..core.camera import ndc_ray_basis
 
-__all__ = ["VolrayParams", "MarchSettings", "pack_params"]
+__all__ = ["EARLY_TERMINATION_RANGE", "STEP_VOXELS_MIN", "VolrayParams", "MarchSettings", "pack_params"]
 
 Vec4 = ctypes.c_float * 4
 Mat4 = ctypes.c_float * 16
@@ -43,6 +43,13 @@ class VolrayParams(ctypes.Structure):
         ("brick_lo", Vec4),
         ("brick_hi", Vec4),
     ]
+
+
+#: Smallest step the renderer takes, in voxels of the smallest spacing (the render property's minimum and the
+#: batch command's --step check). Rays still take at most ``max_steps`` segments: a tiny step may cut them short.
+STEP_VOXELS_MIN = 0.001
+#: Early-termination opacities accepted; 1 is off (exact). The colour lost behind a ray is at most 1 - value.
+EARLY_TERMINATION_RANGE = (0.5, 1.0)
 
 
 @dataclass(frozen=True)
@@ -77,24 +84,32 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
-    ``(lo, hi)`` in data units. The LUT width is floored so a zero-width window is a step.
+    ``(lo, hi)`` in data units. The shader works in stored units (``data = stored * scale + offset``): every
+    uniform given in data units (window, isovalue, gradient scales) is converted here, in float64, so the float32
+    shader never sees subnormal, huge or offset values (docs/CONVENTIONS.md, "Storage"). The LUT width is floored
+    so a zero-width window is a step.
     """
     if march.step_world <= 0 or not np.isfinite(march.step_world):
         raise ValueError(f"step must be a positive finite world length, got {march.step_world}")
     if not 1 <= march.max_steps <= 65000:
         raise ValueError(f"max_steps must be in [1, 65000] (llvmpipe stops loops at 65535), got {march.max_steps}")
     basis = ndc_ray_basis(view, projection)
-    lo, hi = float(lut_domain[0]), float(lut_domain[1])
+    scale, offset = float(value_map[0]), float(value_map[1])
+
+    def stored(value):  # data units -> the shader's (stored) units
+        return (float(value) - offset) / scale
+
+    lo, hi = stored(lut_domain[0]), stored(lut_domain[1])
     width_floor = max(hi - lo, 1e-30 * max(1.0, abs(lo), abs(hi)))
     p = VolrayParams()
     p.near_origin, p.near_dx, p.near_dy = (_vec4(b) for b in basis.near)
     p.dir_origin, p.dir_dx, p.dir_dy = (_vec4(b) for b in basis.direction)
     p.world_to_texture = _mat4(np.linalg.inv(np.asarray(texture_to_world, dtype=np.float64)))
-    p.value_map = _vec4((value_map[0], value_map[1], lut_size))
+    p.value_map = _vec4((1.0, 0.0, lut_size))  # the shader's value = stored texel (its unit and origin above)
     p.lut_map = _vec4((lo, 1.0 / width_floor, preint_size))
     p.march = _vec4((march.step_world, 1.0 if march.jitter else 0.0, march.early_termination, march.max_steps))
     p.frame = _vec4((width, height, march.jitter_seed, march.depth_threshold))
-    p.mode_params = _vec4((march.isovalue, march.ambient, gradient_floor, gradient_max))
+    p.mode_params = _vec4((stored(march.isovalue), march.ambient, gradient_floor / scale, gradient_max / scale))
     p.macro = _vec4(tuple(float(c) for c in macro_cell))
     p.ndc_to_world = _mat4(np.linalg.inv(np.asarray(projection, dtype=np.float64) @ np.asarray(view, dtype=np.float64)))
     p.occupied_lo = _vec4(occupied_bounds[0])

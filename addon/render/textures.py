@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.texture_formats import plan_storage, staging_float32
+from ..core.texture_formats import StoragePlan, plan_for_array, staging_float32
 
 __all__ = ["GpuVolume", "GpuLut", "upload_volume", "upload_lut", "upload_preintegration", "upload_gradient_table",
            "upload_scene_depth", "upload_occupancy", "buffer_to_array"]
@@ -22,19 +22,22 @@ def _linear_clamped(texture) -> None:
         texture.extend_mode("EXTEND")
 
 
-def buffer_to_array(buffer, shape) -> np.ndarray:
-    """numpy copy of a ``gpu.types.Buffer`` in its memory order.
+def buffer_to_array(buffer, shape, copy: bool = True) -> np.ndarray:
+    """numpy copy of a ``gpu.types.Buffer`` in its memory order (``copy=False``: a view that keeps the
+    buffer alive, for a buffer nothing writes to again, such as a fresh ``read_color`` result).
 
     ``np.asarray`` of a multi-dimensional Buffer permutes values on bpy 5.0 (right on 5.3), so
     the buffer is flattened first, which is right on both.
     """
     buffer.dimensions = int(np.prod(shape))
-    return np.asarray(buffer, dtype=np.float32).reshape(shape).copy()
+    array = np.asarray(buffer, dtype=np.float32).reshape(shape)
+    return array.copy() if copy else array
 
 
 @dataclass
 class GpuVolume:
-    """A volume uploaded as a 3D texture, with the map from stored texels to data units."""
+    """A volume uploaded as a 3D texture, with the map from stored texels to data units
+    (``data = stored * scale + offset``; ``plan`` says how exact it is)."""
 
     texture: object
     scale: float
@@ -42,6 +45,7 @@ class GpuVolume:
     texture_format: str
     shape_zyx: tuple
     gpu_bytes: int
+    plan: StoragePlan = None
 
 
 @dataclass
@@ -51,11 +55,13 @@ class GpuLut:
     size: int
 
 
-def upload_volume(array: np.ndarray) -> GpuVolume:
-    """Upload at the data's precision (R8 / R16 / R32F); the float32 staging copy dies here."""
+def upload_volume(array: np.ndarray, plan: StoragePlan | None = None) -> GpuVolume:
+    """Upload at the values' precision (``core.texture_formats``: R8 / R16 / R32F, offset and scaled into the
+    format); ``plan`` defaults to the array's own (one streaming pass over it). Bricks of one volume pass the
+    whole volume's plan. The float32 staging copy dies here."""
     import gpu
 
-    plan = plan_storage(array.dtype)
+    plan = plan_for_array(array) if plan is None else plan
     nz, ny, nx = array.shape
     staging = staging_float32(array, plan)
     buffer = gpu.types.Buffer("FLOAT", staging.size, staging)
@@ -64,7 +70,7 @@ def upload_volume(array: np.ndarray) -> GpuVolume:
     del buffer
     _linear_clamped(texture)
     return GpuVolume(texture, plan.scale, plan.offset, plan.texture_format, array.shape,
-                     array.size * plan.bytes_per_voxel)
+                     array.size * plan.bytes_per_voxel, plan)
 
 
 def upload_lut(table: np.ndarray, domain) -> GpuLut:
@@ -81,14 +87,15 @@ def upload_lut(table: np.ndarray, domain) -> GpuLut:
 
 
 def upload_preintegration(table) -> GpuLut:
-    """2D RGBA32F texture of a ``PreintegrationTable``: x = front value, y = back value."""
+    """``N x 3`` RGBA32F texture of a ``PreintegrationTable`` (x = LUT entry, y = row: prefix sums, their
+    rounding remainders, the entries; ``docs/CONVENTIONS.md``), read with texelFetch: no filtering."""
     import gpu
 
-    rgba = np.ascontiguousarray(table.as_rgba32())
-    n = rgba.shape[0]
-    texture = gpu.types.GPUTexture((n, n), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba.ravel()))
-    _linear_clamped(texture)
-    return GpuLut(texture, (table.lo, table.hi), n)
+    rgba = table.as_rgba32()  # (3, N, 4): rows are the texture's y
+    n = rgba.shape[1]
+    return GpuLut(gpu.types.GPUTexture((n, 3), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size,
+                                                                                       rgba.ravel())),
+                  (table.lo, table.hi), n)
 
 
 def upload_gradient_table(factors: np.ndarray):

@@ -60,9 +60,13 @@ def test_many_frames_keep_gpu_objects_and_caches_constant(volray, tmp_path):
     assert last["cache_luts"] == session.current().resources.max_per_kind
     assert last["cache_shaders"] == len(soak.MODES)
     assert last["GPUShader"] == len(soak.MODES)
-    # Per-frame objects (uniform buffer, frame buffer) do not outlive the frame; cached textures are bounded.
-    assert last["GPUUniformBuf"] == 0 and last["GPUFrameBuffer"] == 0
-    assert 0 < last["GPUTexture"] <= last["cache_volumes"] + last["cache_luts"] + last["cache_tables"]
+    # Frame buffers do not outlive the frame; the frame caches keep one uniform buffer per draw slot and the
+    # targets of each image size (issue 19); cached textures are bounded.
+    frames = [cache.stats() for cache in session.current().frames.values()]
+    assert last["GPUFrameBuffer"] == 0
+    assert last["GPUUniformBuf"] == sum(f["uniform_buffers"] for f in frames) <= 2
+    assert 0 < last["GPUTexture"] <= (last["cache_volumes"] + last["cache_luts"] + last["cache_tables"]
+                                      + sum(f["textures"] for f in frames))
 
 
 def test_file_load_frees_cached_gpu_resources(volray, tmp_path):

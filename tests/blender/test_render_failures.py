@@ -132,7 +132,7 @@ def test_out_of_memory_on_upload_is_reported(scene, tmp_path, earlier_frame, mon
     from volray.addon.blender import session
     from volray.addon.render import textures
 
-    def no_memory(array):
+    def no_memory(array, plan=None):
         raise MemoryError(f"cannot allocate a {array.nbytes}-byte 3D texture")
 
     session.current().resources.free_all()  # the earlier frame's texture would be reused

@@ -97,11 +97,11 @@ def test_preintegrated_matches_stepped_table(scene):
     tf = sharp_tf()
     view, proj = camera("outside")
     frame, step = gpu_render(array, t2w, tf, view, proj, step_voxels=1.0, features=("preintegrated",))
-    _lut, table = bake_tables(tf, voxel, step, ("preintegrated",))
+    _lut, table = bake_tables(tf, voxel, ("preintegrated",))
     ref, _ = render_stepped(array, t2w, None, view, proj, W, H, dt=step, table=table)
     assert np.isfinite(frame.color).all()
     assert ref[..., 3].max() > 0.1
-    assert np.abs(frame.color - ref).max() < 3e-3
+    assert np.abs(frame.color - ref).max() < 2e-3  # float32 + hardware trilinear weights (2.3e-5 on llvmpipe)
 
 
 def test_preintegration_beats_plain_sampling_on_sharp_tf(scene):
@@ -116,6 +116,81 @@ def test_preintegration_beats_plain_sampling_on_sharp_tf(scene):
     err_plain = np.abs(plain.color - ref).max()
     err_pre = np.abs(pre.color - ref).max()
     assert err_pre < 0.5 * err_plain, (err_pre, err_plain)
+
+
+@pytest.mark.parametrize("tf_name", ["sharp", "smooth"])
+def test_preintegration_is_never_worse_than_plain_sampling(scene, tf_name):
+    """At every step, on a sharp TF (where it is far better) and a smooth one (where midpoint sampling is
+    second order too): the pre-integrated segment is never the worse of the two."""
+    from volray.addon.core.reference import render_reference
+
+    array, t2w, voxel = scene
+    tf = sharp_tf() if tf_name == "sharp" else smooth_tf()
+    view, proj = camera("outside")
+    ref, _ = render_reference(array, t2w, tf.bake(voxel_size=voxel).lookup, view, proj, W, H, tolerance=1e-7)
+    for step_voxels in (2.0, 1.0, 0.5, 0.25, 0.125):
+        plain, _ = gpu_render(array, t2w, tf, view, proj, step_voxels=step_voxels)
+        pre, _ = gpu_render(array, t2w, tf, view, proj, step_voxels=step_voxels, features=("preintegrated",))
+        err_plain, err_pre = np.abs(plain.color - ref).max(), np.abs(pre.color - ref).max()
+        assert err_pre <= err_plain, (step_voxels, err_pre, err_plain)
+        assert pre.total_samples <= plain.total_samples * 1.01  # one segment per plain sample
+
+
+def test_preintegration_has_no_error_floor(scene):
+    """The table has the LUT's own resolution (no coarser TF), so on a smooth scene the error keeps falling at
+    second order down to steps where a 256-entry table sat on its floor (about 4e-4 here)."""
+    from volray.addon.core.reference import render_reference
+
+    array, t2w, voxel = scene
+    tf = smooth_tf()
+    view, proj = camera("outside")
+    ref, _ = render_reference(array, t2w, tf.bake(voxel_size=voxel).lookup, view, proj, W, H, tolerance=1e-8)
+    errors = []
+    for step_voxels in (0.5, 0.25, 0.125, 0.0625):
+        pre, _ = gpu_render(array, t2w, tf, view, proj, step_voxels=step_voxels, features=("preintegrated",))
+        errors.append(np.abs(pre.color - ref).max())
+    assert all(a > 2.5 * b for a, b in zip(errors[:-1], errors[1:])), errors
+    assert errors[-1] < 1e-5, errors
+
+
+def test_preintegration_of_a_step_window_matches_its_float64_replay(scene):
+    """A zero-width window (a step TF, the LUT over a sliver of values) and a field on both sides of it: the
+    ramps' shares outside the LUT's range carry the whole segment, finite and as in float64."""
+    from volray.addon.core.reference import render_stepped
+    from volray.addon.core.transfer_function import TransferFunction
+    from volray.addon.render.draw_items import bake_tables
+
+    array, t2w, voxel = scene
+    tf = TransferFunction(domain=(0.5, 0.5), opacity_points=((0.0, 0.0), (1.0, 0.6)), colormap="viridis",
+                          ref_length=0.25, ref_unit="world")
+    view, proj = camera("outside")
+    frame, step = gpu_render(array, t2w, tf, view, proj, step_voxels=1.0, features=("preintegrated",))
+    _lut, table = bake_tables(tf, voxel, ("preintegrated",))
+    ref, _ = render_stepped(array, t2w, None, view, proj, W, H, dt=step, table=table)
+    assert np.isfinite(frame.color).all() and ref[..., 3].max() > 0.5
+    assert np.abs(frame.color - ref).max() < 2e-3
+
+
+def test_preintegration_is_exact_for_a_constant_tf(scene):
+    """A TF constant over the LUT's range (and, clamped, beyond it) is a uniform medium whatever the field
+    does: every segment is the closed form, at any step, on the GPU as in float64."""
+    from volray.addon.core.reference import render_reference
+    from volray.addon.core.transfer_function import Lut
+
+    class ConstantTF:
+        def bake(self, size=None, voxel_size=1.0):
+            return Lut(table=np.tile(np.array([0.9, 0.4, 0.2, 3.0], np.float32), (4096, 1)), domain=(0.2, 0.8))
+
+    array, t2w, voxel = scene  # values 0 .. 1: part of every ray lies outside the LUT's range
+    view, proj = camera("outside")
+    tf = ConstantTF()
+    ref, _ = render_reference(array, t2w, tf.bake().lookup, view, proj, W, H, tolerance=1e-10)
+    assert ref[..., 3].max() > 0.9
+    for step_voxels in (2.0, 0.5):
+        plain, _ = gpu_render(array, t2w, tf, view, proj, step_voxels=step_voxels)
+        pre, _ = gpu_render(array, t2w, tf, view, proj, step_voxels=step_voxels, features=("preintegrated",))
+        err_pre, err_plain = np.abs(pre.color - ref).max(), np.abs(plain.color - ref).max()
+        assert err_pre < 1e-5 and err_pre < 2.0 * err_plain + 1e-6, (step_voxels, err_pre, err_plain)  # float32
 
 
 def test_skipping_changes_no_pixel_and_saves_samples(volray):

@@ -66,7 +66,8 @@ def test_pack_params_column_major_and_floored_width():
     w2t = np.array(p.world_to_texture).reshape(4, 4).T  # back from column-major
     np.testing.assert_allclose(w2t, np.linalg.inv(t2w), rtol=1e-6)
     assert np.isfinite(p.lut_map[1]) and p.lut_map[1] > 0
-    assert list(p.value_map)[:3] == [65535.0, -32768.0, 256.0]
+    assert list(p.value_map)[:3] == [1.0, 0.0, 256.0]  # the shader's values are stored units
+    assert p.lut_map[0] == pytest.approx((5.0 + 32768.0) / 65535.0)  # the window's lo, in stored units
     assert list(p.frame)[:2] == [64.0, 32.0]
 
 
@@ -81,3 +82,20 @@ def test_pack_params_rejects_steps_past_loop_cap():
     view, proj = perspective()
     with pytest.raises(ValueError, match="65535"):
         pack_params(view, proj, 4, 4, np.eye(4), (1.0, 0.0), (0.0, 1.0), 16, MarchSettings(0.1, max_steps=70000))
+
+
+def test_pack_params_converts_data_units_to_stored_units():
+    """Window, isovalue and gradient scales go to the shader in stored units (data = stored * scale + offset),
+    so subnormal, huge and offset data never meet float32 limits in the shader."""
+    view, proj = perspective()
+    scale, offset = 2.0**-129, 0.0  # subnormal data stored in [0, 1]
+    p = pack_params(view, proj, 4, 4, np.eye(4), (scale, offset), (1e-40, 9e-40), 16,
+                    MarchSettings(0.1, isovalue=5e-40), gradient_floor=scale, gradient_max=4 * scale)
+    assert p.lut_map[0] == pytest.approx(1e-40 / scale, rel=1e-6)
+    assert p.lut_map[1] == pytest.approx(scale / 8e-40, rel=1e-6)
+    assert p.mode_params[0] == pytest.approx(5e-40 / scale, rel=1e-6)
+    assert (p.mode_params[2], p.mode_params[3]) == (1.0, 4.0)
+    p = pack_params(view, proj, 4, 4, np.eye(4), (63.75, 2.0**30), (2.0**30 + 10, 2.0**30 + 50), 16,
+                    MarchSettings(0.1, isovalue=2.0**30 + 30))
+    assert p.lut_map[0] == pytest.approx(10 / 63.75, rel=1e-6)  # 2^30 + 10 is 2^30 in float32
+    assert p.mode_params[0] == pytest.approx(30 / 63.75, rel=1e-6)

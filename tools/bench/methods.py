@@ -38,6 +38,13 @@ class Method:
 
 def methods_for(scene, quick: bool) -> list:
     """The sweep for one scene (smaller for --quick)."""
+    if "real" in scene.tags:  # real data: the product's plain and pre-integrated shaders, with and without skipping
+        steps = scene.steps or STEPS
+        return [Method("extinction", "extinction", steps=steps), Method("preint", "preint", ("preintegrated",),
+                                                                        steps=steps),
+                Method("extinction+skip", "extinction", ("skipping",), steps=steps),
+                Method("preint+skip", "preint", ("preintegrated", "skipping"), steps=steps),
+                Method("fetch_only", "fetch_only", mode="fetch_only", steps=steps)]
     out = [Method("pow", "pow"), Method("extinction", "extinction"), Method("preint", "preint", ("preintegrated",)),
            Method("fetch_only", "fetch_only", mode="fetch_only")]
     if "sparse" in scene.tags or scene.name == "sharp":
@@ -74,6 +81,7 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
         array, tf, storage_info = scene.array, scene.tf, {"dtype": str(scene.array.dtype)}
         if method.storage:
             array, tf, storage_info = cast_storage(scene, method.storage)
+        setups = []
         for step_voxels in method.steps:
             step = step_voxels * scene.voxel_size
             setup_start = time.perf_counter()
@@ -84,44 +92,54 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                 item.lut = textures.upload_lut(pow_lut_table(lut, scene.ref_length), lut.domain)
             setup_seconds = time.perf_counter() - setup_start
             settings = MarchSettings(step, early_termination=method.early_termination)
+            # What a setting's draws keep between its frames (targets, uniform block, geometry), one cache per
+            # setting, as repeated frames of one scene keep theirs, although the timed frames go round the steps.
+            cache = raycast.FrameCache()
 
-            def frame(method=method, item=item, settings=settings):  # called in this iteration only
+            def frame(method=method, item=item, settings=settings, cache=cache):
                 if method.family == "pow":
-                    return render_pow_frame(item, scene.ref_length, view, proj, width, height, settings)
-                return raycast.render_frame([item], view, proj, width, height, settings)
+                    return render_pow_frame(item, scene.ref_length, view, proj, width, height, settings, cache)
+                return raycast.render_frame([item], view, proj, width, height, settings, cache=cache)
 
-            first = frame()
-            compile_seconds = first.stats.get("compile_seconds", 0.0)
+            first = frame()  # compiles the variant on first use (timed apart), then warms up
             for _ in range(max(warmup - 1, 0)):
                 frame()
-            times, result = [], first
-            for _ in range(runs):
-                result = frame()
-                times.append(result.seconds)
-            stats = timing_stats(times)
+            setups.append({"step_voxels": step_voxels, "step": step, "item": item, "frame": frame, "first": first,
+                           "setup_seconds": setup_seconds, "times": [], "cpu": [], "result": first})
+        # The timed frames go round the steps (a machine whose load changes slows every step alike).
+        for _ in range(runs):
+            for entry in setups:
+                cpu_start = time.process_time()
+                entry["result"] = result = entry["frame"]()
+                entry["cpu"].append(time.process_time() - cpu_start)
+                entry["times"].append(result.seconds)
+        for entry in setups:
+            item, first, result, step_voxels = entry["item"], entry["first"], entry["result"], entry["step_voxels"]
+            stats = timing_stats(entry["times"])
             samples = result.total_samples
             record = {
                 "renderer": "volray", "scene": scene.name, "method": method.name, "family": method.family,
                 "settings": {"features": list(method.features), "storage": item.volume.texture_format,
                              "dtype": storage_info["dtype"], "early_termination": method.early_termination,
                              "jitter": False, "mode": method.mode},
-                "step_voxels": step_voxels, "step_world": step, "width": width, "height": height,
-                "time": stats, "compile_seconds": compile_seconds, "first_frame_seconds": first.seconds,
-                "setup_seconds": setup_seconds, "samples": samples,
+                "step_voxels": step_voxels, "step_world": entry["step"], "width": width, "height": height,
+                "time": stats, "cpu_time": timing_stats(entry["cpu"]),
+                "compile_seconds": first.stats.get("compile_seconds", 0.0), "first_frame_seconds": first.seconds,
+                "setup_seconds": entry["setup_seconds"], "samples": samples,
                 "samples_per_second": samples / stats["median"] if stats["median"] > 0 else None,
                 "truncated_rays": result.truncated_rays,
                 "memory": {"gpu_bytes": _gpu_bytes(item), "host_peak_rss_bytes": _peak_rss()},
                 "error": None,
             }
             if method.mode != "fetch_only":
-                err = image_error(_lattice(result.color, stride), reference)
-                record["error"] = err
+                record["error"] = image_error(_lattice(result.color, stride), reference)
             records.append(record)
             e = record["error"]
             log(f"  {scene.name:7s} {method.name:24s} step {step_voxels:5.3g}  {stats['median'] * 1e3:8.1f} ms  "
+                f"(cpu {record['cpu_time']['median'] * 1e3:8.1f} ms)  "
                 f"{samples / max(stats['median'], 1e-12) / 1e6:7.1f} M/s"
                 + (f"  max {e['max_abs']:.2e}  rmse {e['rmse']:.2e}" if e else ""))
-            del item, first, result
+        del setups
     return records
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .report import pareto_front
+from .report import _widths, pareto_front
 
 
 def _finite(x):
@@ -22,11 +22,13 @@ def make_plots(results: dict, out: Path) -> dict:
     out = Path(out)
     paths = {"pareto": {}}
     records = [r for r in results["records"] if r.get("error") and _finite(r["error"].get("max_abs"))]
-    for scene in results["scenes"]:
+    pareto_keys = [(scene, width) for scene in results["scenes"] for width in _widths(records, scene)]
+    several = len({w for _s, w in pareto_keys}) > 1
+    for scene, width in pareto_keys:
         fig, ax = plt.subplots(figsize=(7.5, 5.0))
         groups = {}
         for r in records:
-            if r["scene"] != scene:
+            if r["scene"] != scene or r.get("width") != width:
                 continue
             key = r["method"] if r["renderer"] == "volray" else r["renderer"]
             groups.setdefault((r["renderer"], key), []).append((r["time"]["median"] * 1e3, r["error"]["max_abs"]))
@@ -49,15 +51,15 @@ def make_plots(results: dict, out: Path) -> dict:
         ax.set_yscale("log")
         ax.set_xlabel("time per frame (ms, median)")
         ax.set_ylabel("max abs error vs float64 reference")
-        ax.set_title(f"{scene}: {results['scenes'][scene]['title']} ({results['config']['width']}x"
-                     f"{results['config']['height']})")
+        size = width or results["config"]["width"]
+        ax.set_title(f"{scene}: {results['scenes'][scene]['title']} ({size}x{size})")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=6, ncol=2)
-        name = f"pareto_{scene}.png"
+        name = f"pareto_{scene}_{width}.png" if several else f"pareto_{scene}.png"
         fig.tight_layout()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
-        paths["pareto"][scene] = name
+        paths["pareto"][f"{scene}@{width}" if several else scene] = name
 
     # Error against step with fitted slopes (base families, default settings).
     base = ("pow", "extinction", "preint")
@@ -65,15 +67,18 @@ def make_plots(results: dict, out: Path) -> dict:
     cols = min(3, len(scenes)) or 1
     rows = math.ceil(len(scenes) / cols) or 1
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
-    slope_of = {(s["scene"], s["method"]): s["slope"] for s in results.get("slopes", [])}
+    slope_of = {(s["scene"], s["method"], s.get("width") or 0): s["slope"] for s in results.get("slopes", [])}
     for ax, scene in zip(axes.ravel(), scenes, strict=False):  # the grid may have more axes than scenes
         for method in base:
-            pts = sorted((r["step_voxels"], r["error"]["max_abs"]) for r in records
-                         if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method)
-            if not pts:
-                continue
-            slope = slope_of.get((scene, method), float("nan"))
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "-o", ms=3, label=f"{method} (slope {slope:.2f})")
+            for width in _widths(records, scene):
+                pts = sorted((r["step_voxels"], r["error"]["max_abs"]) for r in records
+                             if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method
+                             and r.get("width") == width)
+                if not pts:
+                    continue
+                slope = slope_of.get((scene, method, width or 0), float("nan"))
+                label = f"{method}{f' {width}px' if several else ''} (slope {slope:.2f})"
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], "-o", ms=3, label=label)
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_title(scene, fontsize=9)
@@ -96,10 +101,12 @@ def make_plots(results: dict, out: Path) -> dict:
     for ax, scene in zip(axes.ravel(), scenes, strict=False):  # the grid may have more axes than scenes
         methods = sorted({r["method"] for r in vr if r["scene"] == scene}, key=lambda m: (m != "fetch_only", m))
         for method in methods:
-            pts = sorted((r["step_voxels"], r["samples_per_second"] / 1e6) for r in vr
-                         if r["scene"] == scene and r["method"] == method)
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "k--o" if method == "fetch_only" else "-o", ms=3,
-                    label=method)
+            for width in _widths(vr, scene):
+                pts = sorted((r["step_voxels"], r["samples_per_second"] / 1e6) for r in vr
+                             if r["scene"] == scene and r["method"] == method and r.get("width") == width)
+                if pts:
+                    ax.plot([p[0] for p in pts], [p[1] for p in pts], "k--o" if method == "fetch_only" else "-o",
+                            ms=3, label=f"{method}{f' {width}px' if several else ''}")
         ax.set_xscale("log", base=2)
         ax.set_title(scene, fontsize=9)
         ax.set_xlabel("step (voxels)", fontsize=8)

@@ -51,13 +51,14 @@ def get_pow_shader(ref_length_world: float):
     return shader, time.perf_counter() - start
 
 
-def render_pow_frame(item, ref_length_world, view, projection, width, height, march):
-    """``raycast.render_frame`` for one item with the pow variant: a ``FrameResult``."""
+def render_pow_frame(item, ref_length_world, view, projection, width, height, march, cache=None):
+    """``raycast.render_frame`` for one item with the pow variant: a ``FrameResult`` (``cache``: a
+    ``raycast.FrameCache`` kept across frames, as the renderer's own frames keep one)."""
     from volray.addon.render.raycast import FrameResult, draw_item
 
     shader, compile_seconds = get_pow_shader(ref_length_world)
     start = time.perf_counter()
-    rgba, aux_px = draw_item(item, view, projection, width, height, march, shader=shader)
+    rgba, aux_px = draw_item(item, view, projection, width, height, march, shader=shader, cache=cache)
     seconds = time.perf_counter() - start
     return FrameResult(rgba, aux_px[..., 0], aux_px[..., 1], int(np.count_nonzero(aux_px[..., 2] > 0.5)), seconds,
                        {"compile_seconds": compile_seconds})

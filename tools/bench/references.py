@@ -18,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-#: Per-scene reference settings: Simpson refinement tolerance and cap (see addon/core/reference.py).
-SETTINGS = {"default": {"tolerance": 1e-6, "max_substeps": 32, "chunk_rays": 128},
-            "sharp": {"tolerance": 1e-6, "max_substeps": 64, "chunk_rays": 128}}
+#: Per-scene reference settings (addon/core/reference.py: pieces between TF-node crossings, Gauss-Kronrod on each,
+#: bisected until every ray's estimated error is below the tolerance).
+SETTINGS = {"default": {"tolerance": 1e-7}}
+#: Part of the cache file name: images of an older integration method are not reused.
+METHOD = "pieces-gk7"
 
 
 def _settings(name):
@@ -41,14 +43,15 @@ def _work(args):
     rgba, info = render_rays_reference(scene.array, scene.texture_to_world, scene.lut().lookup, origins, dirs,
                                        **_settings(name))
     return rows, rgba, {"substeps": info.substeps, "converged": info.converged, "max_change": info.max_change,
-                        "samples": info.samples}
+                        "error_estimate": info.error_estimate, "samples": info.samples, "pieces": info.pieces,
+                        "evaluations": info.evaluations}
 
 
 def reference_image(scene, quick, width, height, stride, cache_dir: Path, workers=None, log=print):
     """``(image [H/stride, W/stride, 4] float64, info dict)``, from the cache when present."""
     cache_dir.mkdir(parents=True, exist_ok=True)
     key = scene.content_hash(width, height)
-    path = cache_dir / f"ref_{scene.name}_{key}_{width}x{height}_s{stride}.npz"
+    path = cache_dir / f"ref_{scene.name}_{key}_{width}x{height}_s{stride}_{METHOD}.npz"
     meta = path.with_suffix(".json")
     if path.exists() and meta.exists():
         info = json.loads(meta.read_text())
@@ -59,8 +62,9 @@ def reference_image(scene, quick, width, height, stride, cache_dir: Path, worker
     blocks = [slice(i, min(i + max(1, h // (4 * workers)), h)) for i in range(0, h, max(1, h // (4 * workers)))]
     w = len(range(0, width, stride))
     image = np.zeros((h, w, 4))
-    info = {"substeps": 1, "converged": True, "max_change": 0.0, "samples": 0, "settings": _settings(scene.name),
-            "key": key, "stride": stride}
+    info = {"substeps": 1, "converged": True, "max_change": 0.0, "error_estimate": 0.0, "samples": 0, "pieces": 0,
+            "evaluations": 0, "settings": _settings(scene.name), "tolerance": _settings(scene.name)["tolerance"],
+            "method": METHOD, "key": key, "stride": stride}
     start = time.perf_counter()
     log(f"  reference {scene.name}: {h}x{w} rays in {len(blocks)} blocks on {workers} processes ...")
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
@@ -69,7 +73,9 @@ def reference_image(scene, quick, width, height, stride, cache_dir: Path, worker
             info["substeps"] = max(info["substeps"], part["substeps"])
             info["converged"] = info["converged"] and part["converged"]
             info["max_change"] = max(info["max_change"], part["max_change"])
-            info["samples"] += part["samples"]
+            info["error_estimate"] = max(info["error_estimate"], part["error_estimate"])
+            for name in ("samples", "pieces", "evaluations"):
+                info[name] += part[name]
     info["seconds"] = time.perf_counter() - start
     np.savez_compressed(path, image=image)
     meta.write_text(json.dumps(info, indent=1))

@@ -8,7 +8,11 @@ The functions here are what the numbers in ``out/bench/report.md`` mean, and are
 * ``fit_slope``: least-squares slope of log(error) against log(step): the convergence order;
 * ``time_to_error``: time needed to reach an error target along a Pareto front, interpolated
   log-log between the two front points that bracket it (``None`` if no point reaches it);
-* ``speedups``: a peer's time-to-error divided by VolRay's, per target.
+* ``speedups``: a peer's time-to-error divided by VolRay's, per target;
+* ``equal_error_rows``: the same at max errors 8/255 and 4/255 and at RMSE 0.5/255, per scene, image size
+  and peer, with the VolRay method that gets there first (the real-data comparison of issue 19);
+* ``frame_cost_rows``: frame time at step 1 over frame time at step 2 voxel, next to the samples' ratio: a
+  frame without fixed cost takes twice as long when its samples double.
 """
 
 from __future__ import annotations
@@ -174,49 +178,134 @@ def _ms(seconds):
     return "-" if seconds is None else f"{seconds * 1000:.1f}"
 
 
-def volray_points(records, scene, family=None):
-    """``(time, max_abs)`` of VolRay records of a scene (optionally one method family)."""
-    return [(r["time"]["median"], r["error"]["max_abs"]) for r in records
-            if r["renderer"] == "volray" and r["scene"] == scene and r["method"] != "fetch_only"
-            and (family is None or r["family"] == family)]
+def volray_points(records, scene, family=None, width=None, metric="max_abs", method=None, clock="time"):
+    """``(time, error)`` of VolRay records of a scene (optionally one method family or method, one image width);
+    ``metric`` is a key of the error dict (``max_abs``, ``rmse``), ``clock`` the timing (``time``: wall,
+    ``cpu_time``: the process's CPU time, all threads)."""
+    return [(r[clock]["median"], r["error"][metric]) for r in records
+            if r["renderer"] == "volray" and r["scene"] == scene and r["method"] != "fetch_only" and r.get("error")
+            and r.get(clock) and (family is None or r["family"] == family)
+            and (method is None or r["method"] == method) and (width is None or r.get("width") == width)]
 
 
-def peer_points(records, scene, renderer):
-    return [(r["time"]["median"], r["error"]["max_abs"]) for r in records
-            if r["renderer"] == renderer and r["scene"] == scene and r.get("error")]
+def peer_points(records, scene, renderer, width=None, metric="max_abs", clock="time"):
+    return [(r[clock]["median"], r["error"][metric]) for r in records
+            if r["renderer"] == renderer and r["scene"] == scene and r.get("error") and r.get(clock)
+            and (width is None or r.get("width") == width)]
+
+
+def _widths(records, scene) -> list:
+    """Image widths measured for a scene, smallest first (``[None]`` for records without one)."""
+    widths = sorted({r.get("width") for r in records if r["scene"] == scene}, key=lambda w: (w is None, w or 0))
+    return widths or [None]
 
 
 def headline(results: dict) -> list:
-    """Rows of the headline table: per scene and peer, time to 1/255 and 1e-3 and VolRay's speed-up."""
+    """Rows of the headline table: per scene, image size and peer, time to 1/255 and 1e-3 and VolRay's speed-up."""
     rows = []
     records = results["records"]
     for scene in results["scenes"]:
-        vp = volray_points(records, scene)
-        for peer in sorted({r["renderer"] for r in records if r["renderer"] != "volray" and r["scene"] == scene}):
-            pp = peer_points(records, scene, peer)
-            rows.append({"scene": scene, "peer": peer, "speedups": speedups(vp, pp)})
+        for width in _widths(records, scene):
+            vp = volray_points(records, scene, width=width)
+            for peer in sorted({r["renderer"] for r in records
+                                if r["renderer"] != "volray" and r["scene"] == scene and r.get("width") == width}):
+                pp = peer_points(records, scene, peer, width=width)
+                rows.append({"scene": scene, "peer": peer, "width": width,
+                             "height": next((r.get("height") for r in records if r["scene"] == scene
+                                             and r.get("width") == width), None), "speedups": speedups(vp, pp)})
+    return rows
+
+
+#: Equal-error comparison targets (issue 19): max abs error 8/255 and 4/255, RMSE 0.5/255.
+EQUAL_ERROR_TARGETS = (("max_abs", 8.0 / 255.0, "8/255"), ("max_abs", 4.0 / 255.0, "4/255"),
+                       ("rmse", 0.5 / 255.0, "0.5/255"))
+
+
+def equal_error_rows(results: dict, targets=EQUAL_ERROR_TARGETS) -> list:
+    """Per scene, image size and peer: at each target, VolRay's time-to-error (the fastest of its methods, each
+    method's own front interpolated log-log) and the peer's, and ``peer / volray``.
+
+    >>> recs = [{"renderer": "volray", "scene": "a", "method": "m", "family": "m", "width": 8,
+    ...          "time": {"median": t}, "error": {"max_abs": e, "rmse": e / 10}} for t, e in ((1.0, 0.1), (2.0, 0.01))]
+    >>> recs += [{"renderer": "vtk", "scene": "a", "method": "v", "family": "vtk", "width": 8,
+    ...           "time": {"median": 6.0}, "error": {"max_abs": 0.01, "rmse": 0.001}}]
+    >>> row = equal_error_rows({"scenes": {"a": {}}, "records": recs}, targets=(("max_abs", 0.01, "x"),))[0]
+    >>> row["targets"][0]["speedup"], row["targets"][0]["volray_method"]
+    (3.0, 'm')
+    """
+    rows = []
+    records = results["records"]
+    for scene in results["scenes"]:
+        for width in _widths(records, scene):
+            vr_methods = sorted({r["method"] for r in records if r["renderer"] == "volray" and r["scene"] == scene
+                                 and r.get("width") == width and r["method"] != "fetch_only"})
+            for peer in sorted({r["renderer"] for r in records
+                                if r["renderer"] != "volray" and r["scene"] == scene and r.get("width") == width}):
+                cells = []
+                for metric, target, label in targets:
+                    cell = {"metric": metric, "target": target, "label": label}
+                    for clock, prefix in (("time", ""), ("cpu_time", "cpu_")):
+                        per_method = {m: time_to_error(volray_points(records, scene, width=width, metric=metric,
+                                                                     method=m, clock=clock), target)
+                                      for m in vr_methods}
+                        reached = {m: t for m, t in per_method.items() if t is not None}
+                        best = min(reached, key=reached.get) if reached else None
+                        tv = reached[best] if best else None
+                        tp = time_to_error(peer_points(records, scene, peer, width=width, metric=metric,
+                                                       clock=clock), target)
+                        cell.update({f"volray_{prefix}seconds": tv, f"volray_{prefix}method": best,
+                                     f"volray_{prefix}by_method": per_method, f"peer_{prefix}seconds": tp,
+                                     f"{prefix}speedup": (tp / tv) if (tv and tp) else None})
+                    cells.append(cell)
+                rows.append({"scene": scene, "width": width, "peer": peer, "targets": cells})
+    return rows
+
+
+def frame_cost_rows(results: dict) -> list:
+    """Per VolRay scene, method and image size: frame time and samples at step 1 over those at step 2 voxel.
+
+    >>> recs = [{"renderer": "volray", "scene": "a", "method": "m", "width": 8, "step_voxels": s,
+    ...          "time": {"median": t}, "samples": n} for s, t, n in ((2.0, 1.0, 100), (1.0, 1.8, 200))]
+    >>> row = frame_cost_rows({"records": recs})[0]
+    >>> row["time_ratio"], row["samples_ratio"]
+    (1.8, 2.0)
+    """
+    rows = []
+    vr = [r for r in results["records"] if r["renderer"] == "volray" and r.get("samples")]
+    for key in sorted({(r["scene"], r["method"], r.get("width") or 0) for r in vr}):
+        at = {r["step_voxels"]: r for r in vr if (r["scene"], r["method"], r.get("width") or 0) == key}
+        if 2.0 in at and 1.0 in at:
+            two, one = at[2.0], at[1.0]
+            rows.append({"scene": key[0], "method": key[1], "width": key[2] or None,
+                         "seconds_step2": two["time"]["median"], "seconds_step1": one["time"]["median"],
+                         "time_ratio": one["time"]["median"] / two["time"]["median"],
+                         "samples_ratio": one["samples"] / two["samples"]})
     return rows
 
 
 def fetch_share_rows(results: dict) -> list:
-    """Per scene and shader family: median samples/s over steps, and its share of fetch_only at the same steps."""
+    """Per scene, image size and shader family: median samples/s over steps, and its share of fetch_only at the
+    same steps."""
     rows = []
     records = [r for r in results["records"] if r["renderer"] == "volray"]
     for scene in results["scenes"]:
-        fetch = {r["step_voxels"]: r["samples_per_second"] for r in records
-                 if r["scene"] == scene and r["method"] == "fetch_only" and r["samples_per_second"]}
-        for method in sorted({r["method"] for r in records if r["scene"] == scene and r["method"] != "fetch_only"}):
-            shares, rates = [], []
-            for r in records:
-                if r["scene"] == scene and r["method"] == method and r["step_voxels"] in fetch \
-                        and r["samples_per_second"] and r["settings"].get("early_termination") == results["config"][
-                            "default_early_termination"]:
-                    rates.append(r["samples_per_second"])
-                    shares.append(r["samples_per_second"] / fetch[r["step_voxels"]])
-            if rates:
-                rows.append({"scene": scene, "method": method, "samples_per_second": float(np.median(rates)),
-                             "fetch_share": float(np.median(shares)),
-                             "fetch_samples_per_second": float(np.median(list(fetch.values())))})
+        for width in _widths(records, scene):
+            mine = [r for r in records if r["scene"] == scene and r.get("width") == width]
+            fetch = {r["step_voxels"]: r["samples_per_second"] for r in mine
+                     if r["method"] == "fetch_only" and r["samples_per_second"]}
+            for method in sorted({r["method"] for r in mine if r["method"] != "fetch_only"}):
+                shares, rates = [], []
+                for r in mine:
+                    if r["method"] == method and r["step_voxels"] in fetch and r["samples_per_second"] \
+                            and r["settings"].get("early_termination") == results["config"][
+                                "default_early_termination"]:
+                        rates.append(r["samples_per_second"])
+                        shares.append(r["samples_per_second"] / fetch[r["step_voxels"]])
+                if rates:
+                    rows.append({"scene": scene, "width": width, "method": method,
+                                 "samples_per_second": float(np.median(rates)),
+                                 "fetch_share": float(np.median(shares)),
+                                 "fetch_samples_per_second": float(np.median(list(fetch.values())))})
     return rows
 
 
@@ -224,17 +313,23 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
     """The human report: setup, headline ratios, per-scene tables, slopes, peer notes, plots."""
     cfg = results["config"]
     lines = [f"# VolRay speed-versus-error benchmark ({'quick' if cfg['quick'] else 'full'})", ""]
+    strides = cfg.get("error_stride_by_size") or {str(cfg["width"]): cfg["error_stride"]}
     lines += [f"Generated by `./volray bench{' --quick' if cfg['quick'] else ''}` on {results['machine']['summary']}.",
-              f"Images {cfg['width']}x{cfg['height']}; timings are medians of {cfg['runs']} runs after "
+              f"Images {', '.join(f'{w}x{w}' for w in cfg.get('sizes', [cfg['width']]))}; timings are medians of "
+              f"{cfg['runs']} runs after "
               f"{cfg['warmup']} warm-up run(s); shader compile and table/upload setup are reported apart. "
               f"Errors are against the float64 reference (`addon.core.reference.render_reference`, same trilinear "
               f"reconstruction and baked TF table), linear premultiplied RGBA"
-              + (f", on the pixels [::{cfg['error_stride']}, ::{cfg['error_stride']}] (a lattice of pixel centres)"
-                 if cfg["error_stride"] > 1 else "") + ".", ""]
+              + "".join(f", on the pixels [::{k}, ::{k}] at {w}x{w} (a lattice of pixel centres)"
+                        for w, k in strides.items() if k > 1) + ".", ""]
+    if cfg.get("command"):
+        lines += [f"Command: `{cfg['command']}`. Load average (1, 5, 15 min) at the start "
+                  f"{results['machine'].get('loadavg_start')}, at the end {results['machine'].get('loadavg_end')} "
+                  "(the machine is shared: other processes inflate wall times).", ""]
     lines += ["## Headline: time to reach a max error, and VolRay's speed-up at equal error", "",
-              "| scene | peer | VolRay @1/255 (ms) | peer @1/255 (ms) | speed-up | VolRay @1e-3 (ms) | "
+              "| scene | size | peer | VolRay @1/255 (ms) | peer @1/255 (ms) | speed-up | VolRay @1e-3 (ms) | "
               "peer @1e-3 (ms) | speed-up | peer's best max error | peer (ms) | VolRay at that error (ms) | speed-up |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for row in headline(results):
         a, b = (row["speedups"][f"{t:.6g}"] for t in ERROR_TARGETS)
 
@@ -248,23 +343,53 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
         best = row["speedups"]["peer_best"]
         tail = [_fmt(best["target"]), _ms(best["peer_seconds"]), _ms(best["volray_seconds"]),
                 f"{best['speedup']:.1f}x" if best["speedup"] else "-"]
-        lines.append("| " + " | ".join([row["scene"], row["peer"], *cell(a), *cell(b), *tail]) + " |")
+        lines.append("| " + " | ".join([row["scene"], f"{row.get('width')}", row["peer"], *cell(a), *cell(b),
+                                         *tail]) + " |")
     lines += ["", "'not reached': no measured setting of that renderer got the max error below the target. "
               "The last four columns compare at the peer's own best max error (equal error by construction).", ""]
+    equal = equal_error_rows(results)
+    if equal:
+        lines += ["## Equal error: max 8/255 and 4/255, RMSE 0.5/255", "",
+                  "Time per frame each renderer needs to reach the target, interpolated log-log along its own "
+                  "(time, error) front (a renderer whose fastest setting already meets it: that setting's time, no "
+                  "extrapolation); VolRay: the fastest of its methods (named). The last column does the same with "
+                  "each process's CPU time (all threads; less sensitive to other load on a shared machine).", "",
+                  "| scene | size | peer | target | VolRay (ms) | method | peer (ms) | speed-up | "
+                  "speed-up in CPU time |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for row in equal:
+            for t in row["targets"]:
+                speed = f"{t['speedup']:.2f}x" if t["speedup"] else "-"
+                cpu = f"{t['cpu_speedup']:.2f}x" if t.get("cpu_speedup") else "-"
+                lines.append(f"| {row['scene']} | {row['width']} | {row['peer']} | {t['metric']} <= {t['label']} | "
+                             f"{_ms(t['volray_seconds']) if t['volray_seconds'] else 'not reached'} | "
+                             f"{t['volray_method'] or '-'} | "
+                             f"{_ms(t['peer_seconds']) if t['peer_seconds'] else 'not reached'} | {speed} | {cpu} |")
+        lines.append("")
+    cost = frame_cost_rows(results)
+    if cost:
+        lines += ["## Frame cost: step 1 against step 2 voxel", "",
+                  "A frame with no fixed cost takes as much longer as it takes more samples.", "",
+                  "| scene | method | size | step 2 (ms) | step 1 (ms) | time ratio | samples ratio |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in cost:
+            lines.append(f"| {r['scene']} | {r['method']} | {r['width']} | {_ms(r['seconds_step2'])} | "
+                         f"{_ms(r['seconds_step1'])} | {r['time_ratio']:.2f} | {r['samples_ratio']:.2f} |")
+        lines.append("")
     shares = fetch_share_rows(results)
     if shares:
         lines += ["## Throughput against the fetch-only limit", "",
                   "Median over steps of samples/s (samples actually taken, FrameResult.samples) and its share of "
                   "the `fetch_only` mode (one trilinear fetch per step, nothing else) at the same steps.", "",
-                  "| scene | method | M samples/s | share of fetch-only |", "| --- | --- | --- | --- |"]
+                  "| scene | size | method | M samples/s | share of fetch-only |", "| --- | --- | --- | --- | --- |"]
         for r in shares:
-            lines.append(f"| {r['scene']} | {r['method']} | {r['samples_per_second'] / 1e6:.1f} | "
+            lines.append(f"| {r['scene']} | {r.get('width')} | {r['method']} | {r['samples_per_second'] / 1e6:.1f} | "
                          f"{r['fetch_share'] * 100:.0f} % |")
         lines.append("")
     lines += ["## Convergence slopes (max abs error against step, log-log)", "",
-              "| scene | method | slope | steps used |", "| --- | --- | --- | --- |"]
+              "| scene | size | method | slope | slope (RMSE) | steps used |", "| --- | --- | --- | --- | --- | --- |"]
     for s in results.get("slopes", []):
-        lines.append(f"| {s['scene']} | {s['method']} | {_fmt(s['slope'])} | {s['points']} |")
+        lines.append(f"| {s['scene']} | {s.get('width')} | {s['method']} | {_fmt(s['slope'])} | "
+                     f"{_fmt(s.get('slope_rmse'))} | {s['points']} |")
     lines.append("")
     for scene, info in results["scenes"].items():
         lines += [f"## Scene `{scene}`: {info['title']}", "", info["notes"], "",
@@ -276,11 +401,12 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
         if info.get("reference_vs_closed_form") is not None:
             lines.append(f"Reference against the closed form: max abs {_fmt(info['reference_vs_closed_form'])}.")
         lines.append("")
-        if scene in plots.get("pareto", {}):
-            lines += [f"![Pareto {scene}]({plots['pareto'][scene]})", ""]
-        lines += ["| renderer | method | step (voxel) | settings | time (ms) | samples | M samples/s | max abs | "
-                  "RMSE | PSNR | share > 0.5/255 |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for key, name in plots.get("pareto", {}).items():
+            if key == scene or key.startswith(f"{scene}@"):
+                lines += [f"![Pareto {key}]({name})", ""]
+        lines += ["| renderer | size | method | step (voxel) | settings | time (ms) | samples | M samples/s | "
+                  "max abs | RMSE | PSNR | share > 0.5/255 |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in results["records"]:
             if r["scene"] != scene:
                 continue
@@ -288,7 +414,7 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
             settings = ", ".join(f"{k}={v}" for k, v in r["settings"].items() if k not in ("features",))
             sps = r.get("samples_per_second")
             lines.append(
-                f"| {r['renderer']} | {r['method']} | {_fmt(r.get('step_voxels'))} | {settings} | "
+                f"| {r['renderer']} | {r.get('width')} | {r['method']} | {_fmt(r.get('step_voxels'))} | {settings} | "
                 f"{_ms(r['time']['median'])} | {_fmt(r.get('samples'))} | {_fmt(sps / 1e6 if sps else None)} | "
                 f"{_fmt(err.get('max_abs'))} | {_fmt(err.get('rmse'))} | {_fmt(err.get('psnr'))} | "
                 f"{_fmt(err.get('share_over'))} |")
@@ -325,17 +451,79 @@ def readme_headline_lines(results: dict) -> list:
     return lines
 
 
+#: Real-data scenes: their equal-error table has its own README block (``REAL_START`` / ``REAL_END``) and its
+#: results.json is kept under docs/bench/ so the figures can be traced.
+REAL_SCENES = ("mri",)
+REAL_START = "<!-- bench-real-data:start"
+REAL_END = "<!-- bench-real-data:end -->"
+REAL_RESULTS = "mri_results.json"
+
+
+def readme_real_data_lines(results: dict, json_path: str = f"docs/bench/{REAL_RESULTS}") -> list:
+    """The README's real-data block: equal-error speed-ups against each peer, and the frame-cost ratio."""
+    machine = results["machine"]
+    lines = [f"From `{json_path}` ({results.get('generated', '?')}; {machine.get('summary', '?')}; load average "
+             f"{_fmt((machine.get('loadavg_start') or [None])[0])} at the start, "
+             f"{_fmt((machine.get('loadavg_end') or [None])[0])} at the end).", "",
+             "| scene | size | peer | target | VolRay | VolRay method | peer | VolRay speed-up | in CPU time |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for row in equal_error_rows(results):
+        if row["scene"] not in REAL_SCENES:
+            continue
+        for t in row["targets"]:
+            volray = f"{_ms(t['volray_seconds'])} ms" if t["volray_seconds"] else "not reached"
+            peer = f"{_ms(t['peer_seconds'])} ms" if t["peer_seconds"] else "not reached"
+            speedup = f"{t['speedup']:.2f}x" if t["speedup"] else "-"
+            cpu = f"{t['cpu_speedup']:.2f}x" if t.get("cpu_speedup") else "-"
+            lines.append(f"| {row['scene']} | {row['width']}x{row['width']} | {row['peer']} | "
+                         f"{t['metric'].replace('max_abs', 'max')} <= {t['label']} | {volray} | "
+                         f"{t['volray_method'] or '-'} | {peer} | {speedup} | {cpu} |")
+    cost = [r for r in frame_cost_rows(results) if r["scene"] in REAL_SCENES]
+    if cost:
+        lines += ["", "| scene | size | method | step 2 voxel | step 1 voxel | frame time ratio | samples ratio |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in cost:
+            lines.append(f"| {r['scene']} | {r['width']}x{r['width']} | {r['method']} | {_ms(r['seconds_step2'])} ms | "
+                         f"{_ms(r['seconds_step1'])} ms | {r['time_ratio']:.2f} | {r['samples_ratio']:.2f} |")
+    return lines
+
+
+def _replace_block(text: str, start_marker: str, end_marker: str, lines: list, readme: Path) -> str:
+    start, end = text.find(start_marker), text.find(end_marker)
+    if start < 0 or end < start:
+        raise ValueError(f"{readme}: the {start_marker[5:]} markers are missing; nothing was changed")
+    first_line_end = text.index("\n", start) + 1
+    return text[:first_line_end] + "\n".join(lines) + "\n" + text[end:]
+
+
 def update_readme(results: dict, readme: Path, plot_dir: Path, docs_dir: Path) -> None:
-    """Rewrite the README's headline table between its markers and copy the CT Pareto plot to docs/."""
+    """Rewrite the README's tables between their markers from this run, and copy what they cite to docs/.
+
+    * the headline table, from the synthetic scenes (and the CT Pareto plot to ``docs/pareto_ct.png``);
+    * the real-data block, from the real-data scenes (``REAL_SCENES``); the run's results.json goes to
+      ``docs/bench/mri_results.json`` and its real-data Pareto plots beside it.
+
+    A run without either leaves the other block as it is.
+    """
     import shutil
 
     text = readme.read_text(encoding="utf-8")
-    start, end = text.find(README_START), text.find(README_END)
-    if start < 0 or end < start:
-        raise ValueError(f"{readme}: the bench-headline markers are missing; nothing was changed")
-    first_line_end = text.index("\n", start) + 1
-    body = "\n".join(readme_headline_lines(results)) + "\n"
-    readme.write_text(text[:first_line_end] + body + text[end:], encoding="utf-8")
-    plot = plot_dir / "pareto_ct.png"
-    if plot.exists():
-        shutil.copyfile(plot, docs_dir / "pareto_ct.png")
+    rows = headline(results)
+    synthetic = [r for r in rows if r["scene"] not in REAL_SCENES]
+    real = [r for r in rows if r["scene"] in REAL_SCENES]
+    if not synthetic and not real:
+        raise ValueError("the run has no peer measurements: no README table to write")
+    if synthetic:
+        kept = {**results, "scenes": {k: v for k, v in results["scenes"].items() if k not in REAL_SCENES}}
+        text = _replace_block(text, README_START, README_END, readme_headline_lines(kept), readme)
+    if real:
+        text = _replace_block(text, REAL_START, REAL_END, readme_real_data_lines(results), readme)
+    readme.write_text(text, encoding="utf-8")
+    if synthetic and (plot_dir / "pareto_ct.png").exists():
+        shutil.copyfile(plot_dir / "pareto_ct.png", docs_dir / "pareto_ct.png")
+    if real:
+        (docs_dir / "bench").mkdir(parents=True, exist_ok=True)
+        write_json(results, docs_dir / "bench" / REAL_RESULTS)
+        for scene in REAL_SCENES:
+            for plot in Path(plot_dir).glob(f"pareto_{scene}*.png"):
+                shutil.copyfile(plot, docs_dir / "bench" / plot.name)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -26,6 +27,7 @@ def parse_args(argv):
     p.add_argument("--peer-scenes", default="",
                    help="scenes the peers render (default: ct, plus smoke in the full run)")
     p.add_argument("--size", type=int, default=0, help="image width and height (default 128 quick, 512 full)")
+    p.add_argument("--sizes", default="", help="comma-separated image sizes measured in one run (e.g. 128,512)")
     p.add_argument("--runs", type=int, default=0, help="timed runs per setting (default 3 quick, 5 full)")
     p.add_argument("--update-readme", action="store_true",
                    help="rewrite README.md's headline table from this run and copy the CT Pareto plot to docs/")
@@ -67,21 +69,25 @@ def machine_info() -> dict:
                 break
     except OSError:
         pass
-    import os
-
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
+
+
+def _sizes(args, quick) -> list:
+    if args.sizes:
+        return [int(v) for v in args.sizes.split(",") if v.strip()]
+    return [args.size or (128 if quick else 512)]
 
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     quick = args.quick
-    width = height = args.size or (128 if quick else 512)
+    sizes = _sizes(args, quick)
     runs = args.runs or (3 if quick else 5)
     warmup = 1
-    stride = 1 if (quick or width <= 256) else 2
     out = Path(args.out).resolve()
     (out / "cache").mkdir(parents=True, exist_ok=True)
     (out / "peers").mkdir(parents=True, exist_ok=True)
+    os.environ.setdefault("VOLRAY_BENCH_CACHE", str(out / "cache"))  # real data (tools/bench/real_data.py)
     log_file = open(out / "bench.log", "w", encoding="utf-8")
 
     def log(msg):
@@ -89,15 +95,19 @@ def main(argv=None) -> int:
         log_file.write(msg + "\n")
         log_file.flush()
 
+    def stride_for(size):
+        return 1 if (quick or size <= 256) else 2
+
     wall = time.perf_counter()
+    load_start = os.getloadavg()
     ensure_bench_packages(log)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     from . import methods, report
     from .references import reference_image
-    from .scenes import SCENES, make_scene
+    from .scenes import DEFAULT_SCENES, make_scene
 
-    names = [s for s in (args.scenes.split(",") if args.scenes else SCENES) if s]
+    names = [s for s in (args.scenes.split(",") if args.scenes else DEFAULT_SCENES) if s]
     peer_names = [] if args.peers == "none" else [p for p in args.peers.split(",") if p]
     peer_scenes = [s for s in (args.peer_scenes.split(",") if args.peer_scenes else
                                (["ct"] if quick else ["ct", "smoke"])) if s in names]
@@ -105,15 +115,17 @@ def main(argv=None) -> int:
 
     # 1. References (CPU, float64, cached), before any GPU work so timings are not disturbed.
     refs = {}
-    for n, scene in scenes.items():
-        refs[n] = reference_image(scene, quick, width, height, stride, out / "cache", log=log)
-        log(f"reference {n}: {refs[n][1].get('seconds', 0):.1f} s{' (cached)' if refs[n][1]['cached'] else ''}, "
-            f"max change {refs[n][1]['max_change']:.2e}")
+    for size in sizes:
+        for n, scene in scenes.items():
+            refs[n, size] = reference_image(scene, quick, size, size, stride_for(size), out / "cache", log=log)
+            info = refs[n, size][1]
+            log(f"reference {n} {size}x{size}: {info.get('seconds', 0):.1f} s{' (cached)' if info['cached'] else ''}, "
+                f"max change {info['max_change']:.2e}")
 
     # 2. VolRay on the GPU (Blender's gpu module inside a render engine's GPU context).
     import bpy
 
-    sys.path.insert(0, str(ROOT / "tests" / "blender"))
+    sys.path.insert(0, str(ROOT / "tests" / "support"))
     from gpu_harness import run_on_gpu
 
     from tools.volray_dev import registered_extension
@@ -127,55 +139,68 @@ def main(argv=None) -> int:
     records = []
     scene_info = {}
     for n, scene in scenes.items():
-        ref, ref_info = refs[n]
-        log(f"VolRay: scene {n} ({scene.title})")
-        records += run_on_gpu(lambda scene=scene, ref=ref: methods.run_scene(
-            scene, ref, methods.methods_for(scene, quick), width, height, runs, warmup, stride, log))
-        closed = None
-        if scene.exact is not None:
-            from volray.addon.core.camera import pixel_rays
-
-            from .scenes import scene_camera
-
-            o, d = pixel_rays(*scene_camera(scene, width, height), width, height)
-            closed = float(np.abs(scene.exact(o[::stride, ::stride], d[::stride, ::stride]) - ref).max())
         scene_info[n] = {"title": scene.title, "notes": scene.notes, "shape_zyx": list(scene.array.shape),
                          "dtype": str(scene.array.dtype), "voxel_size": scene.voxel_size,
-                         "ref_length": scene.ref_length, "reference": ref_info,
-                         "reference_vs_closed_form": closed}
+                         "ref_length": scene.ref_length, "reference": refs[n, sizes[0]][1],
+                         "references": {f"{size}x{size}": refs[n, size][1] for size in sizes},
+                         "reference_vs_closed_form": None}
+        for size in sizes:
+            ref, _ref_info = refs[n, size]
+            stride = stride_for(size)
+            log(f"VolRay: scene {n} ({scene.title}) at {size}x{size}")
+            records += run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride: methods.run_scene(
+                scene, ref, methods.methods_for(scene, quick), size, size, runs, warmup, stride, log))
+            if scene.exact is not None and size == sizes[0]:
+                from volray.addon.core.camera import pixel_rays
+
+                from .scenes import scene_camera
+
+                o, d = pixel_rays(*scene_camera(scene, size, size), size, size)
+                scene_info[n]["reference_vs_closed_form"] = float(
+                    np.abs(scene.exact(o[::stride, ::stride], d[::stride, ::stride]) - ref).max())
 
     # 3. Peers, each in its own process (isolated crashes, own timing and memory).
     peers = {}
+    from volray.addon.core.metrics import image_error
+
     for peer in peer_names:
         peers[peer] = {"summary": "", "notes": []}
         for n in peer_scenes:
-            log(f"peer {peer}: scene {n}")
-            recs, info = run_peer(peer, n, quick, width, height, runs, out / "peers", log)
-            ref, _ = refs[n]
-            from volray.addon.core.metrics import image_error
+            for size in sizes:
+                log(f"peer {peer}: scene {n} at {size}x{size}")
+                folder = out / "peers" / (f"{size}x{size}" if len(sizes) > 1 else "")
+                recs, info = run_peer(peer, n, quick, size, size, runs, folder, log)
+                ref, _ = refs[n, size]
+                stride = stride_for(size)
+                for r in recs:
+                    img = r.pop("image_path", None)
+                    if img and Path(img).exists():
+                        image = np.load(img)
+                        r["error"] = image_error(image[::stride, ::stride], ref)
+                        e = r["error"]
+                        log(f"  {peer:7s} {n:6s} {json.dumps(r['settings'])[:60]:60s} "
+                            f"{r['time']['median'] * 1e3:9.1f} ms max {e['max_abs']:.2e} rmse {e['rmse']:.2e}")
+                records += recs
+                peers[peer]["summary"] = info.get("summary", peers[peer]["summary"])
+                tag = f"[{n}]" if len(sizes) == 1 else f"[{n} {size}x{size}]"
+                peers[peer]["notes"] += [f"{tag} {x}" for x in info.get("notes", [])]
+                if info.get("failure"):
+                    peers[peer].setdefault("failures", []).append({"scene": n, "size": size,
+                                                                   "reason": info["failure"]})
+                    peers[peer]["notes"].append(f"{tag} FAILED: {info['failure']}")
 
-            for r in recs:
-                img = r.pop("image_path", None)
-                if img and Path(img).exists():
-                    image = np.load(img)
-                    r["error"] = image_error(image[::stride, ::stride], ref)
-                    e = r["error"]
-                    log(f"  {peer:7s} {n:6s} {json.dumps(r['settings'])[:60]:60s} {r['time']['median'] * 1e3:9.1f} ms "
-                        f"max {e['max_abs']:.2e} rmse {e['rmse']:.2e}")
-            records += recs
-            peers[peer]["summary"] = info.get("summary", peers[peer]["summary"])
-            peers[peer]["notes"] += [f"[{n}] {x}" for x in info.get("notes", [])]
-            if info.get("failure"):
-                peers[peer].setdefault("failures", []).append({"scene": n, "reason": info["failure"]})
-                peers[peer]["notes"].append(f"[{n}] FAILED: {info['failure']}")
-
-    config = {"quick": quick, "width": width, "height": height, "runs": runs, "warmup": warmup,
-              "error_stride": stride, "steps_voxels": list(methods.STEPS),
-              "default_early_termination": methods.DEFAULT_ET, "peer_scenes": peer_scenes, "peers": peer_names}
+    machine["loadavg_start"], machine["loadavg_end"] = list(load_start), list(os.getloadavg())
+    config = {"quick": quick, "width": sizes[0], "height": sizes[0], "sizes": sizes, "runs": runs, "warmup": warmup,
+              "error_stride": stride_for(sizes[0]), "error_stride_by_size": {str(s): stride_for(s) for s in sizes},
+              "steps_voxels": list(methods.STEPS), "default_early_termination": methods.DEFAULT_ET,
+              "peer_scenes": peer_scenes, "peers": peer_names, "command": "./volray bench " + " ".join(
+                  sys.argv[1:] if argv is None else argv)}
     results = {"schema_version": report.SCHEMA_VERSION, "generated": time.strftime("%Y-%m-%dT%H:%M:%S"),
                "machine": machine, "config": config, "scenes": scene_info, "records": records, "peers": peers}
     results["slopes"] = slopes(records)
     results["headline"] = report.headline(results)
+    results["equal_error"] = report.equal_error_rows(results)
+    results["frame_cost"] = report.frame_cost_rows(results)
     results["fetch_share"] = report.fetch_share_rows(results)
     results["wall_seconds"] = time.perf_counter() - wall
     from . import plots
@@ -185,34 +210,40 @@ def main(argv=None) -> int:
     report.write_markdown(results, out / "report.md", plot_paths)
     if args.update_readme:
         report.update_readme(results, ROOT / "README.md", out, ROOT / "docs")
-        log(f"volray bench: rewrote the headline table in {ROOT / 'README.md'}")
+        log(f"volray bench: rewrote the benchmark tables of {ROOT / 'README.md'} that this run measured")
     log(f"volray bench: wrote {out / 'results.json'} and {out / 'report.md'} in {results['wall_seconds']:.0f} s")
     for row in results["headline"]:
         for key, d in row["speedups"].items():
             key = d["target"] if key == "peer_best" else key
-            log(f"  {row['scene']:6s} vs {row['peer']:6s} @ {key}: VolRay {d['volray_seconds']} s, "
-                f"peer {d['peer_seconds']} s, speed-up {d['speedup']}")
+            log(f"  {row['scene']:6s} {row.get('width')}px vs {row['peer']:6s} @ {key}: VolRay "
+                f"{d['volray_seconds']} s, peer {d['peer_seconds']} s, speed-up {d['speedup']}")
+    for row in results["equal_error"]:
+        for t in row["targets"]:
+            log(f"  {row['scene']:6s} {row['width']}px vs {row['peer']:6s} at {t['metric']} <= {t['label']}: VolRay "
+                f"{t['volray_seconds']} s ({t['volray_method']}), peer {t['peer_seconds']} s, speed-up {t['speedup']}")
+    for row in results["frame_cost"]:
+        log(f"  frame cost {row['scene']} {row['method']} {row['width']}px: step 1 / step 2 = "
+            f"{row['time_ratio']:.2f} (samples x{row['samples_ratio']:.2f})")
     log_file.close()
     return 0
 
 
 def slopes(records) -> list:
+    """Log-log fits of max abs error (and RMSE) against step, per scene, VolRay method and image size."""
     from .report import fit_slope
 
     out = []
-    keys = sorted({(r["scene"], r["method"]) for r in records
+    keys = sorted({(r["scene"], r["method"], r.get("width") or 0) for r in records
                    if r["renderer"] == "volray" and r["error"] and r["method"] != "fetch_only"})
-    for scene, method in keys:
-        pts = [(r["step_voxels"], r["error"]["max_abs"]) for r in records
-               if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method and r["error"]]
-        if len(pts) < 3:
+    for scene, method, width in keys:
+        rows = [r for r in records if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method
+                and (r.get("width") or 0) == width and r["error"]]
+        if len(rows) < 3:
             continue
-        s, c = fit_slope([p[0] for p in pts], [p[1] for p in pts], floor=1e-6)
-        rmse_pts = [(r["step_voxels"], r["error"]["rmse"]) for r in records
-                    if r["renderer"] == "volray" and r["scene"] == scene and r["method"] == method and r["error"]]
-        s_rmse, _ = fit_slope([p[0] for p in rmse_pts], [p[1] for p in rmse_pts], floor=1e-7)
-        out.append({"scene": scene, "method": method, "slope": s, "intercept": c, "slope_rmse": s_rmse,
-                    "points": len(pts)})
+        s, c = fit_slope([r["step_voxels"] for r in rows], [r["error"]["max_abs"] for r in rows], floor=1e-6)
+        s_rmse, _ = fit_slope([r["step_voxels"] for r in rows], [r["error"]["rmse"] for r in rows], floor=1e-7)
+        out.append({"scene": scene, "method": method, "width": width, "slope": s, "intercept": c,
+                    "slope_rmse": s_rmse, "points": len(rows)})
     return out
 
 
@@ -220,6 +251,7 @@ def run_peer(peer, scene, quick, width, height, runs, folder, log):
     """Run one peer in a subprocess; returns (records, info). A crash becomes a recorded failure."""
     module = {"cycles": "tools.bench.peers.cycles", "eevee": "tools.bench.peers.eevee",
               "vtk": "tools.bench.peers.vtk_peer"}[peer]
+    folder.mkdir(parents=True, exist_ok=True)
     result = folder / f"{peer}_{scene}.json"
     result.unlink(missing_ok=True)
     cmd = [sys.executable, "-m", module, "--scene", scene, "--size", str(width), "--runs", str(runs),

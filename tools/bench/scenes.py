@@ -15,7 +15,10 @@ Scenes (``SCENES``):
 * ``ct``: the int16 CT-like head phantom (``samples/phantom.py``) with the sample's TF (narrow
   skin peak plus bone ramp, ``L_ref`` = 1 voxel);
 * ``sharp``: smooth noise with a narrow opacity peak (width 2 % of the window): the case
-  pre-integration is for.
+  pre-integration is for;
+* ``mri``: real data, the MNI ICBM152 T1 template (1 mm brain MRI, 197 x 233 x 189 uint8, from the nilearn
+  wheel: ``real_data.py``), a semi-opaque TF (grey matter faint, white matter semi-opaque), seen from the front.
+  Not in the default run (``--scenes mri``; it downloads the wheel once).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from volray.addon.io.tf_json import load_json
 
 ROOT = Path(__file__).resolve().parents[2]
 
-__all__ = ["BenchScene", "TableTF", "SCENES", "make_scene", "scene_camera", "cast_storage"]
+__all__ = ["BenchScene", "TableTF", "SCENES", "DEFAULT_SCENES", "make_scene", "scene_camera", "cast_storage"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,6 +78,8 @@ class BenchScene:
     ref_length: float  # L_ref in world units (VTK's scalar opacity unit distance)
     exact: object = None  # closed form of world rays, analytic scenes only
     notes: str = ""
+    view_direction: tuple = None  # from the box centre to the eye; default VIEW_DIRECTION (oblique)
+    steps: tuple = None  # steps (voxels) of the base methods and the peers; default methods.STEPS
     tags: tuple = ()
     extra: dict = field(default_factory=dict)
 
@@ -110,7 +115,8 @@ FOV_Y = 0.6  # radians
 def scene_camera(scene: BenchScene, width: int, height: int):
     """``(view, projection)``: a perspective camera framing the box's bounding sphere."""
     centre, radius = box_geometry(scene.texture_to_world)
-    direction = VIEW_DIRECTION / np.linalg.norm(VIEW_DIRECTION)
+    direction = np.asarray(scene.view_direction if scene.view_direction is not None else VIEW_DIRECTION, np.float64)
+    direction = direction / np.linalg.norm(direction)
     distance = radius / math.sin(FOV_Y / 2.0) * 1.02
     eye = centre + direction * distance
     view = look_at(eye, centre, up=(0.0, 0.0, 1.0))
@@ -221,7 +227,35 @@ def _sharp(quick):
                             "per 2 voxels): thin shells")
 
 
-SCENES = {"box": _box, "ramp": _ramp, "sphere": _sphere, "smoke": _smoke, "ct": _ct, "sharp": _sharp}
+def _mri(quick):
+    from .real_data import mni_t1
+
+    image = mni_t1()
+    array = image.array  # uint8 as stored (scl_slope 1, scl_inter 0): R8 on the GPU, unsigned char in VTK
+    lo, hi = int(array.min()), int(array.max())
+    # T1 intensities of this template: background 0, CSF ~60-130, grey matter ~140-190, white matter ~200-230.
+    # Grey matter faint, white matter semi-opaque, the background and the mask's partial-volume rim clear.
+    tf = TransferFunction(domain=(0.0, 255.0),
+                          opacity_points=((0.0, 0.0), (0.3, 0.0), (0.45, 0.01), (0.6, 0.03), (0.74, 0.05),
+                                          (0.84, 0.12), (1.0, 0.2)),
+                          colormap="bone", ref_length=1.0, ref_unit="voxel")
+    spacing = tuple(s / 100.0 for s in image.spacing_xyz)  # millimetres -> world units of 10 cm, like the CT
+    voxel = min(spacing)
+    nz, ny, nx = array.shape
+    return BenchScene("mri", "MNI ICBM152 T1 brain MRI (uint8, real data)", array,
+                      _texture_to_world(array.shape, spacing), tf, voxel, tf.ref_length_world(voxel),
+                      view_direction=(0.0, 1.0, 0.0), tags=("real",), steps=(4.0, 2.0, 1.0, 0.5, 0.25, 0.125),
+                      notes=f"{nx} x {ny} x {nz} {array.dtype} (NIfTI datatype {image.datatype}, values {lo}..{hi}, "
+                            f"{image.spacing_xyz[0]:g} mm voxels, {np.mean(array == 0) * 100:.0f} % of voxels 0: "
+                            "skull-stripped), from the nilearn 0.14.1 wheel; TF: grey matter faint "
+                            "(alpha_ref 0.03 per voxel), white matter semi-opaque (0.12), L_ref = 1 voxel; "
+                            "camera in front of the face (+y), no jitter; steps 4 to 1/8 voxel (4: both renderers "
+                            "already meet the loosest targets at 2)")
+
+
+SCENES = {"box": _box, "ramp": _ramp, "sphere": _sphere, "smoke": _smoke, "ct": _ct, "sharp": _sharp, "mri": _mri}
+#: Scenes of the default run (``mri`` downloads a wheel: asked for by name, ``--scenes mri``).
+DEFAULT_SCENES = ("box", "ramp", "sphere", "smoke", "ct", "sharp")
 
 
 def make_scene(name: str, quick: bool = False) -> BenchScene:

@@ -7,12 +7,14 @@
  * as march_composite.glsl without features; only the segment opacity differs. */
 
 struct MarchState {
-  float unused;
+  vec4 block;      /* segments not yet folded into m.acc (composite_lib.glsl) */
+  float remaining; /* transmittance in front of the block */
 };
 
 bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
-  state.unused = 0.0;
+  state.block = vec4(0.0);
+  state.remaining = 1.0;
   return true;
 }
 
@@ -21,13 +23,18 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
   float len = seg.back - seg.front;
   vec4 tf = classify(sample_volume(ray_point(ray, seg.front)));
   float opacity = 1.0 - pow(1.0 - tf.a, len * BENCH_INV_REF_LENGTH);
-  composite_front_to_back(m.acc, tf.rgb, opacity);
-  if (m.depth < 0.0 && m.acc.a >= params.frame.w) {
+  composite_front_to_back(state.remaining, state.block, tf.rgb, opacity);
+  if ((seg.steps & (COMPOSITE_BLOCK - 1)) == 0) {
+    composite_fold(m.acc, state.block, state.remaining);
+  }
+  float total = m.acc.a + state.block.a;
+  if (m.depth < 0.0 && total >= params.frame.w) {
     m.depth = seg.front;
   }
-  return (m.acc.a >= params.march.z) ? STEP_DONE : STEP_NEXT;
+  return (total >= params.march.z) ? STEP_DONE : STEP_NEXT;
 }
 
 void march_end(Ray ray, Segment seg, MarchState state, inout March m)
 {
+  composite_fold(m.acc, state.block, state.remaining);
 }

@@ -12,6 +12,12 @@ Setup, matched to VolRay's model where VTK allows it:
   interpolates ``alpha_ref`` (not ``kappa``) linearly between nodes;
 * sampling: fixed sample distance (auto-adjust off, no jitter, full image sample distance),
   linear interpolation, no shading; camera from the same eye, target, up, vertical angle, clip range;
+* scalars at the scene's own type where VTK takes it (uint8, int8, uint16, int16: its texture then holds
+  the stored integers, as VolRay's R8 / R16 do), float32 otherwise;
+* camera: the same view and projection matrices as VolRay's (checked: VTK's model-view and projection
+  matrices are read back and their largest difference from VolRay's is stated in the notes);
+* timing: ``Render()`` plus ``WaitForCompletion()`` (glFinish), the same scope as VolRay's frame (which
+  ends when its read-back has the pixels); VTK's own read-back is timed apart (``readback_seconds``);
 * read-back: RGBA from the off-screen framebuffer, which is 8 bits per channel: VTK's output is
   quantised to 1/255, so its max error cannot go below ~0.5/255 = 1.96e-3 and the 1e-3 target is out
   of reach by construction (stated in the report). VTK also stops rays at opacity 1 - 1/255.
@@ -41,6 +47,7 @@ def main(argv=None) -> int:
 
     scene = make_scene(args.scene, args.quick)
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     w = h = args.size
     notes = [f"VTK {vtk.vtkVersion.GetVTKVersion()}"]
     rw = vtk.vtkRenderWindow()
@@ -64,9 +71,13 @@ def main(argv=None) -> int:
     img.SetDimensions(nx + 1, ny + 1, nz + 1)
     img.SetSpacing(*spacing)
     img.SetOrigin(*box_min)
-    scalars = numpy_support.numpy_to_vtk(np.ascontiguousarray(scene.array.astype(np.float32)).ravel(), deep=1)
+    native = scene.array.dtype in (np.uint8, np.int8, np.uint16, np.int16)
+    values_in = scene.array if native else scene.array.astype(np.float32)
+    scalars = numpy_support.numpy_to_vtk(np.ascontiguousarray(values_in).ravel(), deep=1)
     scalars.SetName("density")
     img.GetCellData().SetScalars(scalars)
+    notes.append(f"scalars as {values_in.dtype} ({'as stored' if native else 'cast'}), cell data: the box is "
+                 "-0.5 .. n - 0.5 like VolRay's")
 
     lut = scene.lut()
     lo, hi = lut.domain
@@ -106,33 +117,54 @@ def main(argv=None) -> int:
     ren.ResetCameraClippingRange()
     camera.SetClippingRange(float(cam["near"]), float(cam["far"]))
 
+    def as_numpy(m):
+        return np.array([[m.GetElement(i, j) for j in range(4)] for i in range(4)])
+
+    vtk_view = as_numpy(camera.GetModelViewTransformMatrix())
+    vtk_proj = as_numpy(camera.GetProjectionTransformMatrix(w / h, -1.0, 1.0))
+    view_diff = float(np.abs(vtk_view - cam["view"]).max())
+    proj_diff = float(np.abs(vtk_proj - cam["projection"]).max())
+    notes.append(f"camera: VTK's view and projection matrices differ from VolRay's by at most {view_diff:.1e} and "
+                 f"{proj_diff:.1e} (same eye, focal point, up, view angle and clipping range)")
+    if max(view_diff, proj_diff) > 1e-6 * max(1.0, float(np.abs(cam["projection"]).max())):
+        raise SystemExit(f"vtk peer: the camera does not match VolRay's (view {view_diff}, projection {proj_diff})")
+
     def frame():
-        start = time.perf_counter()
+        cpu_start, start = time.process_time(), time.perf_counter()
         rw.Render()
+        rw.WaitForCompletion()  # glFinish: the frame is drawn
+        seconds = time.perf_counter() - start
+        cpu_times.append(time.process_time() - cpu_start)
+        read_start = time.perf_counter()
         data = vtk.vtkUnsignedCharArray()
         rw.GetRGBACharPixelData(0, 0, w - 1, h - 1, 0, data, 0)
-        seconds = time.perf_counter() - start
+        readback = time.perf_counter() - read_start
         rgba = numpy_support.vtk_to_numpy(data).reshape(h, w, 4).astype(np.float32) / 255.0
-        return seconds, rgba
+        return seconds, rgba, readback
 
-    records = []
-    steps = (1.0, 0.5, 0.25) if args.quick else STEPS
+    from tools.bench.report import timing_stats
+
+    records, cpu_times = [], []
+    steps = (1.0, 0.5, 0.25) if args.quick else (scene.steps or STEPS)
     first = True
     for step_voxels in steps:
         mapper.SetSampleDistance(step_voxels * scene.voxel_size)
-        seconds, rgba = frame()  # warm-up (first: shader compile and texture upload)
+        seconds, rgba, _ = frame()  # warm-up (first: shader compile and texture upload)
         if first:
             notes.append(f"first frame (compile, upload): {seconds:.2f} s")
             first = False
-        times = []
+        times, readbacks = [], []
+        cpu_times.clear()
         for _ in range(args.runs):
-            seconds, rgba = frame()
+            seconds, rgba, readback = frame()
             times.append(seconds)
+            readbacks.append(readback)
         path = out / f"vtk_{scene.name}_{step_voxels:g}.npy"
         np.save(path, rgba)
         records.append(record("vtk", scene.name, "vtk gpu raycast", {"sample_distance_voxels": step_voxels,
                                                                      "step_voxels": step_voxels},
-                              times, w, h, path))
+                              times, w, h, path, extra={"readback_seconds": float(np.median(readbacks)),
+                                                        "cpu_time": timing_stats(cpu_times)}))
         print(f"vtk step {step_voxels}: {np.median(times) * 1e3:.1f} ms, alpha max {rgba[..., 3].max():.3f}",
               flush=True)
     info = {"summary": "VTK vtkGPUVolumeRayCastMapper, off-screen (EGL on Mesa llvmpipe), same volume, camera and "
