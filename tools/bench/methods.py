@@ -5,7 +5,7 @@ Families (``family`` in results.json):
 * ``pow``: plain post-classification with the classical opacity correction
   ``1 - (1 - alpha_ref)^(dt / L_ref)`` in float32: a benchmark-only shader (``pow_variant``);
 * ``extinction``: post-classification with VolRay's guarded extinction form (the product shader);
-* ``preint``: VolRay's pre-integrated variant (the LUT's N x 3 prefix-integral table, built per TF, build time reported);
+* ``preint``: VolRay's pre-integrated variant (the LUT's N x 3 prefix-integral table, built per TF, build timed);
 * ``+skip``: the same with empty-space skipping; ``/R8`` ``/R16`` ``/R32F``: storage (from the dtype);
   ``et=``: early-termination threshold (default ``1 - 0.5/255``; ``1`` is off);
 * ``fetch_only``: the product's benchmark mode, one trilinear fetch per step: the throughput limit.
