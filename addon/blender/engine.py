@@ -38,14 +38,29 @@ def camera_matrices(depsgraph, camera, width: int, height: int):
 
 
 def camera_depth(ray_t: np.ndarray, view, projection) -> np.ndarray:
-    """Blender's Z pass from ray distances: depth along the camera axis, 1e10 where no hit."""
-    from ..core.camera import pixel_rays
+    """Blender's Z pass from ray distances: depth along the camera axis, 1e10 where no hit.
+
+    Along a pixel's ray ``origin + t dir`` (docs/CONVENTIONS.md) the depth is ``a + t b``: ``a`` the near point's
+    depth and ``b = -(view's z row) . dir``. The near point and ``far - near`` are affine in NDC
+    (``core.camera.ndc_ray_basis``), so ``a`` is affine and ``b`` an affine function over the length of an affine
+    vector: a few operations per pixel in float64, not an unprojection of every pixel (which cost 30 ms a
+    frame at 512 x 512, a fixed cost of every final render).
+    """
+    from ..core.camera import ndc_ray_basis
 
     height, width = ray_t.shape
-    origins, dirs = pixel_rays(view, projection, width, height)
-    points = origins + np.maximum(ray_t, 0.0)[..., None] * dirs
-    eye_z = points @ np.asarray(view)[2, :3] + np.asarray(view)[2, 3]
-    return np.where(ray_t >= 0.0, -eye_z, 1e10).astype(np.float32)
+    v = np.asarray(view, dtype=np.float64)
+    z_row, z_offset = v[2, :3], v[2, 3]
+    basis = ndc_ray_basis(view, projection)
+    (n0, nx, ny), (d0, dx, dy) = basis.near, basis.direction
+    x = ((np.arange(width) + 0.5) / width * 2.0 - 1.0)[None, :]
+    y = ((np.arange(height) + 0.5) / height * 2.0 - 1.0)[:, None]
+    near_depth = -(z_row @ n0 + z_offset) - x * (z_row @ nx) - y * (z_row @ ny)
+    # |d0 + x dx + y dy|, expanded so that no (height, width, 3) array is made
+    length = np.sqrt(d0 @ d0 + x * x * (dx @ dx) + y * y * (dy @ dy) + 2.0 * x * (d0 @ dx) + 2.0 * y * (d0 @ dy)
+                     + 2.0 * x * y * (dx @ dy))
+    per_t = -(z_row @ d0 + x * (z_row @ dx) + y * (z_row @ dy)) / length
+    return np.where(ray_t >= 0.0, near_depth + np.maximum(ray_t, 0.0) * per_t, 1e10).astype(np.float32)
 
 
 class VolRayRenderEngine(bpy.types.RenderEngine):
