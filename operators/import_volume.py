@@ -20,7 +20,8 @@ from bpy.props import (
 )
 from bpy_extras.io_utils import ImportHelper
 
-from ..addon.core.choices import BYTE_ORDERS, DTYPES, NONFINITE_FILLS, OBJECT_FRAME_MODES, enum_items
+from ..addon.blender.properties import frame_mode_property, frame_offset_property
+from ..addon.core.choices import BYTE_ORDERS, DTYPES, NONFINITE_FILLS, enum_items
 
 NONFINITE_ITEMS = enum_items(NONFINITE_FILLS)
 _DTYPE_ITEMS = (("AUTO", "From File Name", "The voxel type the file name gives (name_256x256x128_uint16.raw)"),
@@ -28,7 +29,6 @@ _DTYPE_ITEMS = (("AUTO", "From File Name", "The voxel type the file name gives (
 _BYTE_ORDER_ITEMS = (("AUTO", "From File Name",
                       "The byte order the file name gives (_be, _le ...), else little endian"),
                      *enum_items(BYTE_ORDERS))
-_FRAME_MODE_ITEMS = enum_items(OBJECT_FRAME_MODES)
 _HEADER_SUFFIXES = (".nhdr", ".nrrd", ".mhd", ".mha")
 
 
@@ -68,17 +68,8 @@ class _ImportVolumeBase(ImportHelper):
                     "the scene frame, and only that file is read",
         default=False,
     )
-    frame_offset: IntProperty(
-        name="Frame Offset",
-        description="Added to the scene frame to get the file's frame number (file frame = scene frame + offset)",
-        default=0,
-    )
-    frame_mode: EnumProperty(
-        name="Outside the Files",
-        description="Which file is drawn at frames before the first or after the last file",
-        items=_FRAME_MODE_ITEMS,
-        default="extend",
-    )
+    frame_offset: frame_offset_property()
+    frame_mode: frame_mode_property()
     use_relative_path: BoolProperty(
         name="Relative Path",
         description="Store the file's path relative to the .blend (only when the .blend is saved)",

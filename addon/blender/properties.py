@@ -19,6 +19,25 @@ def _is_tf_tree(_settings, tree):
     return tree.bl_idname == TREE_IDNAME
 
 
+def frame_offset_property():
+    """The sequence frame offset, defined once for the object settings and the import operators."""
+    return IntProperty(
+        name="Frame Offset",
+        description="Added to the scene frame to get the file's frame number (file frame = scene frame + offset)",
+        default=0,
+    )
+
+
+def frame_mode_property():
+    """What a sequence shows outside its files, defined once for the object settings and the import operators."""
+    return EnumProperty(
+        name="Outside the Files",
+        description="Which file is drawn at frames before the first or after the last file",
+        items=FRAME_MODE_ITEMS,
+        default="extend",
+    )
+
+
 class VolRayObjectSettings(bpy.types.PropertyGroup):
     is_volume: BoolProperty(
         name="VolRay Volume",
@@ -83,17 +102,8 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
                     "the scene frame, and only that file is read",
         default=False,
     )
-    frame_offset: IntProperty(
-        name="Frame Offset",
-        description="Added to the scene frame to get the file's frame number (file frame = scene frame + offset)",
-        default=0,
-    )
-    frame_mode: EnumProperty(
-        name="Outside the Files",
-        description="Which file is drawn at frames before the first or after the last file",
-        items=FRAME_MODE_ITEMS,
-        default="extend",
-    )
+    frame_offset: frame_offset_property()
+    frame_mode: frame_mode_property()
 
 
 class VolRayRenderSettings(bpy.types.PropertyGroup):
