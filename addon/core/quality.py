@@ -1,0 +1,269 @@
+"""Error-bounded quality: the cheapest march whose max error is at most a target the user sets (pure numpy).
+
+The renderer's error at step ``s`` behaves as ``e(s) = C s^p``: ``p`` is about 2 for midpoint sampling and
+pre-integration on smooth data, 1 where a segment straddles a jump of the TF or of the data. ``choose_quality``
+renders *probes* (the same camera on a coarser pixel lattice) at halving steps, one method at a time, and
+estimates from each pair of successive images
+
+    d(s) = max |I(s) - I(s/2)|,    p = log2(d(s) / d(s/2)),    e(s) = d(s) / (1 - 2^-p)    (Richardson),
+
+the order from two differences (assumed 1, the pessimistic value, until two are known). It takes the largest
+step the fitted law allows for ``safety * target``. Of the methods, the one whose probes predict the least time at
+its step wins (time per sample measured on the probes, in this run: llvmpipe and a GPU rank them differently, and
+where both cost about the same, two runs may choose differently; the choice is recorded). Early termination is set
+to ``1 - target / 10`` (its bias bound).
+
+The probes cannot see the pixels between them (the worst pixels sit on silhouettes and edges, measured up to 2.5x
+the probes' maximum), so ``certify_frame`` certifies the frame itself a posteriori: the full image at ``s*`` against
+the full image at ``2 s*`` (half the cost), ``e(s*) = max |I(s*) - I(2 s*)| / (2^p - 1)`` over every pixel, and a
+finer step where that is over the target. The benchmark measures the full images against the float64 reference
+(``tools/bench``; docs/DECISIONS.md). Nothing here draws: the caller's ``probe`` and ``render`` do.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+__all__ = ["QualitySetting", "QualityChoice", "certify_frame", "choose_quality", "probe_size",
+           "early_termination_for"]
+
+#: Share of the target left to early termination's bias (the rest goes to the step and to the probes' blind spots).
+EARLY_TERMINATION_SHARE = 0.1
+#: Observed orders are clipped to this range: below it the images stopped converging (a float32 or storage floor),
+#: above it two differences happened to be near zero.
+ORDER_RANGE = (0.5, 3.0)
+
+
+@dataclass(frozen=True)
+class QualitySetting:
+    """One way to march: the step in voxels, plain or pre-integrated compositing, the early-termination opacity."""
+
+    step_voxels: float
+    preintegrated: bool
+    early_termination: float
+
+    @property
+    def method(self) -> str:
+        return "pre-integrated" if self.preintegrated else "plain"
+
+    def describe(self) -> str:
+        return f"{self.method}, step {self.step_voxels:.4g} voxel, early termination {self.early_termination:.6g}"
+
+
+@dataclass
+class QualityChoice:
+    """What ``choose_quality`` picked, with its error estimate and every probe it rendered."""
+
+    target: float
+    setting: QualitySetting
+    estimate: float  # estimated max error of ``setting`` (step error on the probes plus early termination's bound)
+    certified: bool  # estimate <= target
+    order: float  # observed convergence order of the chosen method
+    probes: list = field(default_factory=list)  # dicts: method, step_voxels, seconds, samples, difference
+    search_seconds: float = 0.0  # the probes (wall clock)
+    check_seconds: float = 0.0  # the full frames drawn to certify the chosen one, beside it (ray casting)
+    note: str = ""
+
+    def describe(self) -> str:
+        verdict = "certified" if self.certified else "NOT met"
+        return (f"max error {self.target:.3g} {verdict}: estimate {self.estimate:.3g} with {self.setting.describe()} "
+                f"(order {self.order:.2f}, {len(self.probes)} probes)"
+                + (f"; {self.note}" if self.note else ""))
+
+    def as_stats(self) -> dict:
+        """Flat values for the render stats and the EXR metadata."""
+        return {"max_error_target": self.target, "max_error_estimate": self.estimate,
+                "max_error_certified": self.certified, "max_error_order": self.order,
+                "max_error_method": self.setting.method, "max_error_step_voxels": self.setting.step_voxels,
+                "max_error_early_termination": self.setting.early_termination,
+                "max_error_probes": len(self.probes), "max_error_search_seconds": self.search_seconds,
+                "max_error_check_seconds": self.check_seconds,
+                "max_error_summary": self.describe()}
+
+
+def early_termination_for(target: float) -> float:
+    """The early-termination opacity whose bias bound (``1 - A``) is the target's share; 1 (off) for tiny targets.
+
+    >>> early_termination_for(1e-3)
+    0.9999
+    """
+    return round(min(1.0, 1.0 - EARLY_TERMINATION_SHARE * float(target)), 12)
+
+
+def probe_size(width: int, height: int, stride: int = 4, minimum: int = 32) -> tuple:
+    """Probe lattice of a ``width x height`` frame: every ``stride``-th pixel, at least ``minimum`` per side.
+
+    >>> probe_size(512, 512), probe_size(64, 48), probe_size(20, 10)
+    ((128, 128), (32, 32), (20, 10))
+    """
+    def side(n):
+        return min(n, max(minimum, int(math.ceil(n / stride))))
+
+    return side(int(width)), side(int(height))
+
+
+def _max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64)))) if a.size else 0.0
+
+
+def _order(diffs: list) -> float:
+    """Observed order from the last two differences; 1 (pessimistic) with fewer, or where they vanish."""
+    if len(diffs) < 2 or diffs[-1] <= 0.0 or diffs[-2] <= 0.0:
+        return 1.0
+    low, high = ORDER_RANGE
+    return float(np.clip(math.log2(diffs[-2] / diffs[-1]), low, high))
+
+
+def _error_at(difference: float, order: float) -> float:
+    """Richardson: the error of the coarser image of a pair whose steps differ by 2."""
+    return difference / (1.0 - 2.0 ** -order)
+
+
+@dataclass
+class _Search:
+    """The probes of one method: steps halving from the start, each image kept for the certification."""
+
+    preintegrated: bool
+    steps: list = field(default_factory=list)
+    images: list = field(default_factory=list)
+    samples: list = field(default_factory=list)
+    seconds: list = field(default_factory=list)
+    diffs: list = field(default_factory=list)  # diffs[k] = max |I(steps[k]) - I(steps[k + 1])|
+
+
+def _run_probe(probe, setting, log):
+    start = time.perf_counter()
+    result = probe(setting)
+    seconds = float(getattr(result, "seconds", 0.0) or (time.perf_counter() - start))
+    entry = {"method": setting.method, "step_voxels": setting.step_voxels, "seconds": seconds,
+             "samples": int(getattr(result, "samples", 0))}
+    log.append(entry)
+    return np.asarray(result.color), entry
+
+
+def _search_method(probe, preintegrated, target_step_error, start_step, min_step, early_termination, max_probes,
+                   log) -> tuple:
+    """Halve the step until the fitted error law gives a step for ``target_step_error``; returns (search, step,
+    order), step None where the method cannot reach it above ``min_step`` within ``max_probes``."""
+    search = _Search(preintegrated)
+    step = start_step
+    while len(search.steps) < max_probes and step >= min_step * (1 - 1e-9):
+        image, entry = _run_probe(probe, QualitySetting(step, preintegrated, early_termination), log)
+        if search.images:
+            search.diffs.append(_max_diff(search.images[-1], image))
+            entry["difference"] = search.diffs[-1]
+        search.steps.append(step)
+        search.images.append(image)
+        search.samples.append(entry["samples"])
+        search.seconds.append(entry["seconds"])
+        if len(search.diffs) >= 2 or (search.diffs and search.diffs[-1] == 0.0):
+            order = _order(search.diffs)
+            error = _error_at(search.diffs[-1], order)  # of the image at steps[-2]
+            if error <= target_step_error:
+                if error == 0.0:  # the step changes nothing (exact per-cell modes, empty views)
+                    return search, search.steps[0], order
+                # C s^p = error at steps[-2]: the largest step inside the budget, no coarser than the start
+                allowed = search.steps[-2] * (target_step_error / error) ** (1.0 / order)
+                return search, float(min(allowed, start_step)), order
+        step = step / 2.0
+    return search, None, _order(search.diffs)
+
+
+def _predicted_seconds(search: _Search, step: float) -> float:
+    """Ray-casting time of a probe at ``step``: the method's measured time per sample (its first probe left out: it
+    may include a compile or an upload) times the samples, which scale as 1 / step."""
+    seconds, samples = search.seconds[1:] or search.seconds, search.samples[1:] or search.samples
+    per_sample = sum(seconds) / max(sum(samples), 1)
+    return per_sample * search.samples[-1] * search.steps[-1] / step
+
+
+def choose_quality(probe, target: float, *, methods=(False, True), start_step: float = 2.0,
+                   min_step: float = 0.001, safety: float = 0.8, max_probes: int = 12) -> QualityChoice:
+    """The cheapest of ``methods`` (``preintegrated`` flags) whose fitted error law meets ``target`` on the probes.
+
+    Parameters
+    ----------
+    probe : callable
+        ``probe(QualitySetting) -> result`` with ``.color`` (an RGBA array, the same pixels every call),
+        ``.seconds`` (ray-casting time) and ``.samples``: a render of the frame's probe lattice.
+    target : float
+        Max abs error of linear premultiplied RGBA, > 0.
+    safety : float
+        Share of the target given to the step error on the probes (the rest covers early termination,
+        ``EARLY_TERMINATION_SHARE``, and the pixels the probes do not see, which ``certify_frame`` checks).
+
+    The cheapest is the one whose probes predict the least ray-casting time at its step (time per sample measured
+    on this machine, in this run: a GPU and llvmpipe rank the methods differently). Returns a choice even where
+    no method meets the target: ``certified`` is False and ``note`` says why.
+    """
+    if not (target > 0.0 and math.isfinite(target)):
+        raise ValueError(f"max error must be a positive number, got {target!r}")
+    start = time.perf_counter()
+    early_termination = early_termination_for(target)
+    bias = 1.0 - early_termination
+    step_budget = safety * target
+    log: list = []
+    best = None  # (predicted seconds, QualityChoice)
+    fallback = None
+    for preintegrated in methods:
+        search, step, order = _search_method(probe, preintegrated, step_budget, start_step, min_step,
+                                             early_termination, max_probes, log)
+        if step is None:
+            finest = search.steps[-1] if search.steps else min_step
+            estimate = (_error_at(search.diffs[-1], order) if search.diffs else math.inf) + bias
+            candidate = QualityChoice(target, QualitySetting(finest, preintegrated, early_termination), estimate,
+                                      False, order, note=f"the {'pre-integrated' if preintegrated else 'plain'} "
+                                      f"march did not converge to {step_budget:.3g} by step {finest:.4g} voxel")
+            if fallback is None or candidate.estimate < fallback.estimate:
+                fallback = candidate
+            continue
+        # the fitted law's error at the chosen step (C s^p through the last pair)
+        fitted = _error_at(search.diffs[-1], order) * (step / search.steps[-2]) ** order if search.diffs else 0.0
+        choice = QualityChoice(target, QualitySetting(step, preintegrated, early_termination), fitted + bias,
+                               fitted + bias <= target, order)
+        seconds = _predicted_seconds(search, step)
+        if best is None or seconds < best[0]:
+            best = (seconds, choice)
+    chosen = best[1] if best is not None else fallback
+    return replace(chosen, probes=log, search_seconds=time.perf_counter() - start)
+
+
+def _richardson(difference: float, ratio: float, order: float) -> float:
+    """Error of the finer image of a pair whose steps differ by ``ratio`` (> 1), from their max difference."""
+    return difference / (ratio ** order - 1.0)
+
+
+def certify_frame(render, choice: QualityChoice, max_retries: int = 2):
+    """Render the chosen setting at full size and certify it on every pixel; returns ``(result, choice)``.
+
+    ``render(setting)`` draws the whole frame (``.color``). The frame at step ``s`` is compared with one at ``2 s``
+    (half its cost); the Richardson estimate uses the order the probes observed on this frame, clipped to [1, 3].
+    Over the target, the step shrinks by the estimate's ratio (at least halved) and the frame is drawn again,
+    compared with the previous one. ``choice.estimate`` becomes the full frame's.
+    """
+    setting, target = choice.setting, choice.target
+    bias = 1.0 - setting.early_termination
+    order = float(np.clip(choice.order, 1.0, 3.0))
+    budget = max(target - bias, 0.0)
+    result = render(setting)
+    coarse = render(replace(setting, step_voxels=2.0 * setting.step_voxels))
+    ratio, check_seconds = 2.0, float(getattr(coarse, "seconds", 0.0))
+    for attempt in range(max_retries + 1):
+        step_error = _richardson(_max_diff(result.color, coarse.color), ratio, order)
+        if step_error <= budget or attempt == max_retries:
+            break
+        # at most half the step: the previous frame is then the coarse one of a pair at least 2x apart (a closer
+        # pair divides its difference by r^p - 1, near zero, and amplifies the sign changes of the error)
+        factor = float(np.clip(0.9 * (budget / step_error) ** (1.0 / order), 0.25, 0.5))
+        setting = replace(setting, step_voxels=setting.step_voxels * factor)
+        check_seconds += float(getattr(result, "seconds", 0.0))
+        coarse, result, ratio = result, render(setting), 1.0 / factor
+    estimate = step_error + bias
+    note = choice.note if estimate <= target else (choice.note + "; " if choice.note else "") + (
+        f"the full frame's estimate {estimate:.3g} is over the target after {max_retries} refinements")
+    return result, replace(choice, setting=setting, estimate=estimate, certified=estimate <= target, note=note,
+                           check_seconds=check_seconds)

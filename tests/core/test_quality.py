@@ -1,0 +1,105 @@
+"""choose_quality against synthetic renderers whose error law is known: e(s) = C s^p per pixel."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from volray.addon.core.quality import QualitySetting, choose_quality, early_termination_for, probe_size
+
+EXACT = np.linspace(0.0, 1.0, 4 * 8 * 8).reshape(8, 8, 4)
+PATTERN = np.sin(np.arange(EXACT.size)).reshape(EXACT.shape)  # a sign and size per pixel, max |.| about 1
+
+
+def law(c_plain, p_plain, c_pre, p_pre, cost_pre=4.0, floor=0.0):
+    """A renderer with error C s^p * PATTERN (+ a floor that no step removes) and a time of cost / step."""
+    calls = []
+
+    def probe(setting: QualitySetting):
+        c, p, cost = (c_pre, p_pre, cost_pre) if setting.preintegrated else (c_plain, p_plain, 1.0)
+        s = setting.step_voxels
+        calls.append(setting)
+        color = EXACT + c * s**p * PATTERN + floor * np.cos(np.arange(EXACT.size) * 7.0 / s).reshape(EXACT.shape)
+        return SimpleNamespace(color=color, seconds=cost / s, samples=int(100 / s))
+
+    def true_error(setting):
+        c, p = (c_pre, p_pre) if setting.preintegrated else (c_plain, p_plain)
+        return c * setting.step_voxels**p * np.abs(PATTERN).max() + (1.0 - setting.early_termination)
+
+    return probe, true_error, calls
+
+
+@pytest.mark.parametrize("target", [1 / 255, 1e-3, 1e-4])
+@pytest.mark.parametrize("order", [1.0, 2.0])
+def test_the_chosen_step_meets_the_target_and_is_not_much_finer_than_needed(target, order):
+    probe, true_error, _calls = law(0.01, order, 0.01, order, cost_pre=4.0)
+    choice = choose_quality(probe, target, methods=(False,))
+    assert choice.certified
+    assert true_error(choice.setting) <= target
+    assert choice.estimate >= 0.9 * true_error(choice.setting)  # the estimate is not optimistic
+    # the largest step that meets the target, early termination's bias taken out
+    needed = ((target - (1 - choice.setting.early_termination)) / (0.01 * np.abs(PATTERN).max())) ** (1 / order)
+    assert choice.setting.step_voxels >= 0.5 * needed  # at most ~2x the work of the best step
+    assert abs(choice.order - order) < 0.05
+
+
+def test_the_cheaper_method_wins_when_both_meet_the_target():
+    # pre-integration 100x more accurate at the same step but 4x dearer per step: it needs 10x coarser steps
+    probe, true_error, _calls = law(0.01, 2.0, 1e-4, 2.0, cost_pre=4.0)
+    choice = choose_quality(probe, 1e-3)
+    assert choice.setting.preintegrated and choice.certified and true_error(choice.setting) <= 1e-3
+    # ... and plain wins when pre-integration buys little
+    probe, true_error, _calls = law(0.01, 2.0, 0.008, 2.0, cost_pre=4.0)
+    choice = choose_quality(probe, 1e-3)
+    assert not choice.setting.preintegrated and choice.certified
+
+
+def test_an_unreachable_target_is_reported_not_met():
+    probe, _true_error, _calls = law(0.01, 2.0, 0.01, 2.0, floor=3e-4)
+    choice = choose_quality(probe, 1e-4, methods=(False,), min_step=0.01)
+    assert not choice.certified and choice.estimate > 1e-4
+    assert "NOT met" in choice.describe()
+
+
+def test_a_step_that_changes_nothing_takes_the_coarsest_start():
+    probe, _true_error, calls = law(0.0, 2.0, 0.0, 2.0)
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    assert choice.certified and choice.setting.step_voxels == 2.0 and len(calls) == 2
+
+
+def test_stats_and_bad_targets():
+    probe, _true_error, _calls = law(0.01, 2.0, 0.01, 2.0)
+    stats = choose_quality(probe, 1e-3, methods=(False,)).as_stats()
+    assert stats["max_error_target"] == 1e-3 and stats["max_error_method"] == "plain"
+    assert stats["max_error_estimate"] <= 1e-3 and stats["max_error_probes"] >= 3
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="positive"):
+            choose_quality(probe, bad)
+    assert early_termination_for(1 / 255) == pytest.approx(1 - 0.1 / 255)
+    assert probe_size(1920, 1080) == (480, 270)
+
+
+def test_the_frame_certificate_catches_pixels_the_probes_do_not_see():
+    """The probes see a third of the worst error (it sits between them); the full frame's check refines the step."""
+    from volray.addon.core.quality import certify_frame
+
+    probe, _true_error, _calls = law(0.01 / 3, 2.0, 0.01 / 3, 2.0)
+    full, true_error, _calls = law(0.01, 2.0, 0.01, 2.0)
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    assert true_error(choice.setting) > 1e-3  # the probes alone would miss the target
+    result, certified = certify_frame(full, choice)
+    assert certified.certified and certified.estimate <= 1e-3
+    assert true_error(certified.setting) <= 1e-3
+    assert certified.estimate >= 0.9 * true_error(certified.setting)
+    assert np.abs(result.color - EXACT).max() <= 1e-3
+    assert certified.check_seconds > 0
+
+
+def test_a_frame_that_cannot_meet_the_target_is_not_certified():
+    from volray.addon.core.quality import certify_frame
+
+    probe, _true_error, _calls = law(0.001, 2.0, 0.001, 2.0)
+    full, _true_error, _calls = law(1.0, 1.0, 1.0, 1.0)  # the full frame is far worse than the probes say
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    _result, certified = certify_frame(full, choice, max_retries=1)
+    assert not certified.certified and "over the target" in certified.note
