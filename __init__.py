@@ -15,11 +15,11 @@ def _modules():
     """
     from .addon.batch import command
     from .addon.blender import engine, panels, properties, session, sidebar, tf_tree, viewport
-    from .operators import import_volume, render_helpers, tf_files
+    from .operators import clip_objects, import_volume, render_helpers, tf_files
     from .operators import tf_tree as tf_tree_ops
 
     return (session, properties, tf_tree, engine, viewport, import_volume, render_helpers, tf_tree_ops, tf_files,
-            panels, sidebar, command)
+            clip_objects, panels, sidebar, command)
 
 
 def register():

@@ -25,7 +25,8 @@ _LOOP = "main_frag.glsl"  # the march loop over the mode's phases, and main()
 MODES = {mode.id: mode.march for mode in RENDER_MODES}
 MODES["fetch_only"] = "march_fetch.glsl"  # benchmark: the practical fetch limit, not a user mode
 #: Optional features per mode.
-_ALL_MODES = frozenset({"scene_depth"})  # rays end at opaque geometry (viewport overlay)
+#: scene_depth: rays end at opaque geometry (viewport overlay); clipping: clip planes and crop box (clip_lib.glsl).
+_ALL_MODES = frozenset({"scene_depth", "clipping"})
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
 #: Modes that walk the cells of the trilinear field (cell_lib.glsl): exact by default, or "sampled"
 #: (the values at the samples only: core/choices.py EVALUATIONS).
@@ -37,7 +38,7 @@ MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading
                                           "proxy_start"}
 _FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl",
                  "scene_depth": "scene_depth_lib.glsl", "gradient_opacity": "gradient_opacity_lib.glsl",
-                 "proxy_start": "proxy_lib.glsl"}
+                 "proxy_start": "proxy_lib.glsl", "clipping": "clip_lib.glsl"}
 
 _cache: dict = {}
 
@@ -149,6 +150,47 @@ def get_proxy_shader():
         info.fragment_source(glsl_source("proxy_frag.glsl"))
         shader = gpu.shader.create_from_info(info)
         _cache["proxy"] = shader
+    return shader
+
+
+def get_mesh_shader():
+    """Opaque meshes: world-space triangles and normals in, studio-lit base colour out (mesh_*.glsl)."""
+    import gpu
+
+    shader = _cache.get("mesh")
+    if shader is None:
+        iface = gpu.types.GPUStageInterfaceInfo("volray_mesh_iface")
+        iface.smooth("VEC3", "world_normal")
+        info = gpu.types.GPUShaderCreateInfo()
+        info.push_constant("MAT4", "view_projection")
+        info.push_constant("VEC4", "base_color")
+        info.push_constant("VEC4", "view_dir")  # world direction towards the camera (headlight)
+        info.push_constant("VEC4", "shading")  # y: ambient share
+        info.vertex_in(0, "VEC3", "pos")
+        info.vertex_in(1, "VEC3", "normal")
+        info.vertex_out(iface)
+        info.fragment_out(0, "VEC4", "out_color")
+        info.vertex_source(glsl_source("mesh_vert.glsl"))
+        info.fragment_source(glsl_source("mesh_frag.glsl"))
+        shader = gpu.shader.create_from_info(info)
+        _cache["mesh"] = shader
+    return shader
+
+
+def get_blit_shader():
+    """A full-screen copy of a colour texture (GPU compositing of several volumes)."""
+    import gpu
+
+    shader = _cache.get("blit")
+    if shader is None:
+        info = gpu.types.GPUShaderCreateInfo()
+        info.sampler(0, "FLOAT_2D", "frame_tx")
+        info.vertex_in(0, "VEC2", "pos")
+        info.fragment_out(0, "VEC4", "out_color")
+        info.vertex_source(glsl_source("fullscreen_vert.glsl"))
+        info.fragment_source(glsl_source("blit_frag.glsl"))
+        shader = gpu.shader.create_from_info(info)
+        _cache["blit"] = shader
     return shader
 
 

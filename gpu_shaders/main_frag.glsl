@@ -34,6 +34,9 @@ void main()
 #ifdef VOLRAY_SCENE_DEPTH
   span.y = min(span.y, scene_depth_t(ray, ndc));
 #endif
+#ifdef VOLRAY_CLIPPING
+  span = clip_span(ray, span);
+#endif
   if (!(span.x < span.y)) {
     out_color = vec4(0.0);
     out_aux = vec4(-1.0, 0.0, 0.0, 0.0);

@@ -1,5 +1,5 @@
 /* Uniform block shared by every VolRay ray-casting variant.
- * Mirrored on the CPU by addon/gpu_params.py (ctypes, std140); a test checks the size. */
+ * Mirrored on the CPU by addon/render/params.py (ctypes, std140); a test checks the size. */
 struct VolrayParams {
   /* Ray generation, affine in NDC (x, y): computed on the CPU in float64, so the float32
    * shader never inverts a projection matrix (far/near ratios lose digits there). */
@@ -26,4 +26,6 @@ struct VolrayParams {
   vec4 brick_offset;
   vec4 brick_lo;    /* bricked: the cells this brick owns, in volume texture coordinates */
   vec4 brick_hi;
+  vec4 clip_planes[8]; /* clipping: texture-space planes (clip_lib.glsl); 8 = core.clipping.MAX_CLIP_PLANES */
+  mat4 clip_box;    /* clipping: texture space -> the crop box's unit cube */
 };

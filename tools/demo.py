@@ -57,6 +57,7 @@ def build_scene(bpy, volray, sample: Path, size: int, tf):
     camera.location = Vector(centre) + Vector(direction) * (distance / norm)
     camera.rotation_euler = (Vector(centre) - camera.location).to_track_quat("-Z", "Y").to_euler()
     scene.camera = camera
+    add_cutaway(bpy, scene, obj, Vector(centre), Vector(direction))
     scene.render.engine = "VOLRAY"
     scene.render.resolution_x = scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
@@ -64,6 +65,22 @@ def build_scene(bpy, volray, sample: Path, size: int, tf):
     scene.view_settings.view_transform = "Standard"
     scene.volray.jitter = True  # seeded by frame: deterministic, no wood-grain rings
     return scene
+
+
+def add_cutaway(bpy, scene, obj, centre, towards_camera):
+    """A clip plane (an Empty) through the centre, turned away from the camera: one near quarter is cut away, so the
+    inside shows beside the shaded outside. Its local Z axis points to the side kept."""
+    from mathutils import Vector
+
+    empty = bpy.data.objects.new("Cut-away", None)
+    empty.empty_display_type = "SINGLE_ARROW"
+    empty.location = centre
+    empty.rotation_mode = "QUATERNION"
+    side = towards_camera.cross(Vector((0.0, 0.0, 1.0))).normalized()  # horizontal, across the view
+    empty.rotation_quaternion = (side - 0.6 * towards_camera.normalized()).to_track_quat("Z", "Y")
+    scene.collection.objects.link(empty)
+    entry = obj.volray.clip_objects.add()
+    entry.object, entry.keep = empty, "inside"
 
 
 def _bounds_sphere(obj):

@@ -14,11 +14,13 @@ import re
 from pathlib import Path
 
 from ..core import choices
+from ..core.clipping import MAX_CLIP_PLANES
 from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
 from .cameras import CAMERA_VIEWS, CameraSpec
 
 __all__ = ["BATCH_EARLY_TERMINATION", "ENGINES", "MODES", "BatchUsageError", "build_parser", "parse_args",
-           "parse_camera", "parse_frames", "parse_shard", "parse_size", "parse_triple", "parse_window"]
+           "parse_camera", "parse_clip", "parse_crop", "parse_frames", "parse_shard", "parse_size", "parse_triple",
+           "parse_window"]
 
 MODES = choices.ids(choices.RENDER_MODES)
 #: Early termination of the batch command unless --early-termination says otherwise: the colour lost is at most
@@ -144,6 +146,63 @@ def parse_camera(text: str) -> CameraSpec:
                           f"got {text!r}")
 
 
+def _numbers(text: str, count: int, option: str, form: str) -> tuple:
+    try:
+        values = tuple(float(p) for p in str(text).split(","))
+    except ValueError:
+        values = ()
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise BatchUsageError(f"{option} must be {count} finite numbers {form}, got {text!r}")
+    return values
+
+
+def parse_clip(text: str) -> tuple:
+    """``'X,Y,Z,NX,NY,NZ'`` (a point and a normal, world units: the side the normal points to is kept), or two of
+    them joined by ``:``: the plane moves from the first (first frame) to the second (last frame).
+
+    >>> parse_clip("0,0,0.5,0,0,2")
+    ((0.0, 0.0, 0.5, 0.0, 0.0, 2.0),)
+    >>> parse_clip("0,0,0,1,0,0")[0][3:], len(parse_clip("0,0,0,1,0,0:1,0,0,1,1,0"))
+    ((1.0, 0.0, 0.0), 2)
+    >>> parse_clip("0,0,0,0,0,0")
+    Traceback (most recent call last):
+    ...
+    volray.addon.batch.args.BatchUsageError: --clip 0,0,0,0,0,0: the normal (0, 0, 0) is zero; it must point ...
+    """
+    poses = tuple(_numbers(part, 6, "--clip", "X,Y,Z,NX,NY,NZ (a point and a normal; optionally :X,Y,Z,NX,NY,NZ "
+                           "for the last frame)") for part in str(text).split(":"))
+    if len(poses) > 2:
+        raise BatchUsageError(f"--clip {text}: at most two planes (first and last frame) joined by ':'")
+    for pose in poses:
+        normal = pose[3:]
+        if not math.hypot(*normal) > 0.0:
+            raise BatchUsageError(f"--clip {text}: the normal ({', '.join(f'{v:g}' for v in normal)}) is zero; it "
+                                  "must point to the side kept")
+    if len(poses) == 2:
+        a, b = (tuple(v / math.hypot(*p[3:]) for v in p[3:]) for p in poses)
+        if math.hypot(*(x + y for x, y in zip(a, b, strict=True))) < 1e-9:
+            raise BatchUsageError(f"--clip {text}: the two normals are opposite, so the plane's turn is undefined")
+    return poses
+
+
+def parse_crop(text: str) -> tuple:
+    """``'I0,J0,K0,I1,J1,K1'``: a box in voxel index coordinates (voxel centres at integers, the whole volume
+    ``-0.5 .. n - 0.5``), ``I0 < I1``, ``J0 < J1``, ``K0 < K1``.
+
+    >>> parse_crop("-0.5,0,0,10.5,20,30")
+    ((-0.5, 0.0, 0.0), (10.5, 20.0, 30.0))
+    >>> parse_crop("4,0,0,4,1,1")
+    Traceback (most recent call last):
+    ...
+    volray.addon.batch.args.BatchUsageError: --crop 4,0,0,4,1,1 is an empty box: need I0 < I1, J0 < J1 and K0 < K1
+    """
+    values = _numbers(text, 6, "--crop", "I0,J0,K0,I1,J1,K1 (voxel index coordinates)")
+    lo, hi = values[:3], values[3:]
+    if not all(a < b for a, b in zip(lo, hi, strict=True)):
+        raise BatchUsageError(f"--crop {text} is an empty box: need I0 < I1, J0 < J1 and K0 < K1")
+    return lo, hi
+
+
 # -- the parser --------------------------------------------------------------------------------------------------
 
 _DESCRIPTION = """Render a volume file (or a numbered time series) to OpenEXR frames with VolRay, without a .blend.
@@ -186,11 +245,17 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     parser = _Parser(prog=prog, description=_DESCRIPTION, epilog=_EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("volume", metavar="VOLUME",
-                        help="volume file (.raw, .raw.gz, .gz, .nhdr, .nrrd, .mhd, .mha, .vdb) or a numbered "
+                        help="volume file (.raw, .raw.gz, .gz, .nhdr, .nrrd, .mhd, .mha, .vdb, .nii, .nii.gz, .dcm, "
+                             ".tif, .ome.tif), a DICOM or numbered-TIFF folder, or a numbered "
                              "sequence (name_####.vdb, name_%%04d.raw.gz, or one member's name): frame F of the "
                              "render shows the file numbered F (the first / last file outside the files' range)")
     data = parser.add_argument_group("volume data")
     data.add_argument("--grid", metavar="NAME", help="VDB grid to render (default: the reader's choice, 'density')")
+    data.add_argument("--series", metavar="UID",
+                      help="DICOM: the SeriesInstanceUID to render (default: the file's series, or the folder's "
+                           "largest)")
+    data.add_argument("--time-index", metavar="N", type=int, default=0,
+                      help="NIfTI / TIFF: the time point of a 4D file (default 0)")
     data.add_argument("--shape", metavar="X,Y,Z", type=lambda s: parse_triple(s, "--shape", int),
                       help="raw files: voxel counts along x, y, z (x fastest in the file)")
     data.add_argument("--dtype", metavar="T",
@@ -216,9 +281,10 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     look.add_argument("--evaluation", choices=choices.ids(choices.EVALUATIONS), default="exact",
                       help="mip, minip, average, iso: " + "; ".join(f"{m.id}: {m.description.lower()}"
                                                          for m in choices.EVALUATIONS) + " (default exact)")
-    look.add_argument("--step", type=float, default=0.5, metavar="VOXELS",
+    look.add_argument("--step", type=float, default=None, metavar="VOXELS",
                       help=f"distance between samples in voxels of the smallest spacing, {STEP_VOXELS_MIN:g} or "
-                           "more (default 0.5); a ray takes at most 60,000 segments, so a tiny step may cut long "
+                           "more (default 0.5; not with --max-error); a ray takes at most 60,000 segments, so a tiny "
+                           "step may cut long "
                            "rays short (counted, and reported per frame and in the EXR); the reference engine "
                            "ignores it (it integrates to convergence)")
     look.add_argument("--early-termination", type=float, default=BATCH_EARLY_TERMINATION, metavar="A",
@@ -226,12 +292,26 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
                            "the colour lost behind is at most 1 - A, recorded in the EXR (default 1 - 1e-6, below "
                            "float32 compositing noise; Blender's own renders default to 1 - 0.5/255); the "
                            "reference engine never stops early")
+    look.add_argument("--max-error", type=float, default=None, metavar="E",
+                      help="choose the cheapest step, method (plain or pre-integrated) and early termination whose "
+                           "estimated max error of the linear premultiplied RGBA is at most E (like 0.0039 for "
+                           "1/255), from probe renders on every 4th pixel, certified a posteriori; the choice and "
+                           "the estimate go to the log and the EXR metadata (gpu engine; replaces --step and "
+                           "--early-termination)")
     look.add_argument("--no-jitter", dest="jitter", action="store_false",
                       help="sample every ray at the same offsets (default: per-pixel jitter seeded by the frame "
                            "number, deterministic, no wood-grain rings)")
     look.add_argument("--seed", type=int, default=0, metavar="N",
                       help="added to the frame number to seed the jitter (default 0); the same seed gives "
                            "bit-identical files")
+    cut = parser.add_argument_group("clipping")
+    cut.add_argument("--clip", type=parse_clip, action="append", default=[], metavar="X,Y,Z,NX,NY,NZ",
+                     help=f"a clip plane through the point X,Y,Z with normal NX,NY,NZ (world units of the rendered "
+                          f"scene), keeping the side the normal points to; repeatable, at most {MAX_CLIP_PLANES}; "
+                          "X,Y,Z,NX,NY,NZ:X,Y,Z,NX,NY,NZ moves it from the first frame's plane to the last's")
+    cut.add_argument("--crop", type=parse_crop, metavar="I0,J0,K0,I1,J1,K1",
+                     help="keep only this box, in voxel index coordinates (voxel centres at integers, so the whole "
+                          "volume is -0.5 .. n-0.5 on each axis)")
     view = parser.add_argument_group("camera and frames")
     view.add_argument("--size", type=parse_size, metavar="WxH",
                       help="image size in pixels (default 512x512, or the --camera-from scene's resolution)")
@@ -287,6 +367,13 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
     if args.step is not None and not (math.isfinite(args.step) and args.step >= STEP_VOXELS_MIN):
         parser.error(f"--step must be a number of voxels >= {STEP_VOXELS_MIN:g} (the smallest step VolRay takes), "
                      f"got {args.step}")
+    if args.max_error is not None:
+        if not (math.isfinite(args.max_error) and 0.0 < args.max_error <= 0.5):
+            parser.error(f"--max-error must be an error of linear RGBA in (0, 0.5] (like 0.0039 for 1/255), "
+                         f"got {args.max_error}")
+        if args.step is not None:
+            parser.error("give either --step or --max-error, not both (--max-error chooses the step)")
+    args.step = 0.5 if args.step is None else args.step
     low, high = EARLY_TERMINATION_RANGE
     if not (math.isfinite(args.early_termination) and low <= args.early_termination <= high):
         parser.error(f"--early-termination must be an opacity in [{low:g}, {high:g}] (1 is off), "
@@ -301,6 +388,8 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
         parser.error("--isovalue is for --mode iso")
     if args.isovalue is not None and not math.isfinite(args.isovalue):
         parser.error(f"--isovalue must be finite, got {args.isovalue}")
+    if len(args.clip) > MAX_CLIP_PLANES:
+        parser.error(f"--clip given {len(args.clip)} times; at most {MAX_CLIP_PLANES} clip planes per volume")
     if args.scheduler is not None and not re.fullmatch(r"(tcp|tls|inproc|ucx)://\S+", args.scheduler):
         parser.error(f"--scheduler must be a Dask scheduler address like tcp://host:8786, got {args.scheduler!r}")
     if not args.out.lower().endswith(".exr"):
@@ -314,5 +403,7 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
                      f"{Path(args.volume).name} has its own header")
     if args.grid is not None and not name.endswith(".vdb"):
         parser.error(f"--grid is for .vdb files; {Path(args.volume).name} is not one")
+    if args.time_index < 0:
+        parser.error(f"--time-index must be >= 0, got {args.time_index}")
     args.parser = parser
     return args

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .args import BatchUsageError, build_parser, parse_args
 from .frames import shard_frames
-from .job import InputError, early_termination_text, frame_error_message, plan_job
+from .job import InputError, early_termination_text, frame_error_message, plan_job, step_text
 from .progress import CostSummary, FrameRecord, Progress
 
 __all__ = ["PROG", "main", "run_dask", "run_local"]
@@ -230,7 +230,7 @@ def _run(argv: list, prog: str, started: float) -> int:
         frames, skipped = _todo(job, args)
         shard = f", shard {args.shard[0]}/{args.shard[1]}" if args.shard else ""
         _say(prog, f"{len(frames)} of {len(job.frames)} frames to render ({skipped} exist{shard}): "
-                   f"{job.width}x{job.height}, {job.mode}, step {job.step:g} voxel, "
+                   f"{job.width}x{job.height}, {job.mode}, {step_text(job)}, "
                    f"{early_termination_text(job)}, engine {job.engine}, "
                    f"{'half' if job.half else 'float'} EXR -> {job.out}")
         if not frames:

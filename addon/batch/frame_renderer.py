@@ -101,6 +101,7 @@ class FrameRenderer:
         self.obj.volray.evaluation = self.job.evaluation
         scene.volray.step_voxels = self.job.step
         scene.volray.early_termination = self.job.early_termination
+        scene.volray.max_error = self.job.max_error
         scene.volray.jitter = self.job.jitter
         if self.job.seed:
             scene[engine.SEED_PROPERTY] = int(self.job.seed)
@@ -118,6 +119,7 @@ class FrameRenderer:
                       "use_stamp_hostname", "use_stamp_frame_range"):
             setattr(scene.render, stamp, False)
         self.camera = self._camera(bpy, scene)
+        self._add_clip_objects(bpy, scene, first)
         scene.camera = self.camera
         _capture_passes(True)
         self.scene = scene
@@ -139,6 +141,61 @@ class FrameRenderer:
         camera = bpy.data.objects.new("VolRay Camera", data)
         scene.collection.objects.link(camera)
         return camera
+
+    def _add_clip_objects(self, bpy, scene, first: str):
+        """--clip planes as Empties (placed per frame by ``_place_clips``) and --crop as a box mesh whose bounds are
+        the index box, so both reach the engine and the reference as the panel's clip objects do."""
+        self.clip_empties = []
+        for n, _plane in enumerate(self.job.clip, start=1):
+            empty = bpy.data.objects.new(f"VolRay Clip {n}", None)
+            scene.collection.objects.link(empty)
+            entry = self.obj.volray.clip_objects.add()
+            entry.object, entry.keep = empty, "inside"
+            self.clip_empties.append(empty)
+        if self.job.crop:
+            from mathutils import Matrix
+
+            lo, hi = self.job.crop
+            corners = [(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            mesh = bpy.data.meshes.new("VolRay Crop")
+            mesh.from_pydata(corners, [], [])
+            crop = bpy.data.objects.new("VolRay Crop", mesh)
+            crop.display_type = "BOUNDS"
+            scene.collection.objects.link(crop)
+            index_to_object = _cached_volume(first, self.job.read_options).index_to_object
+            index_to_world = np.array(self.obj.matrix_world) @ index_to_object
+            crop.matrix_world = Matrix(index_to_world.tolist())
+            entry = self.obj.volray.clip_objects.add()
+            entry.object, entry.keep = crop, "inside"
+
+    def _clip_planes(self, frame: int) -> list:
+        """Each --clip plane at ``frame`` as (point, unit normal): moved linearly from the first frame's plane to the
+        last's (the normal turned through the normalised interpolation) when two are given."""
+        frames = self.job.frames
+        s = (frame - frames[0]) / (frames[-1] - frames[0]) if len(frames) > 1 else 0.0
+        s = min(max(s, 0.0), 1.0)
+        planes = []
+        for poses in self.job.clip:
+            first, last = np.asarray(poses[0], np.float64), np.asarray(poses[-1], np.float64)
+            n0, n1 = first[3:] / np.linalg.norm(first[3:]), last[3:] / np.linalg.norm(last[3:])
+            normal = (1.0 - s) * n0 + s * n1
+            planes.append(((1.0 - s) * first[:3] + s * last[:3], normal / np.linalg.norm(normal)))
+        return planes
+
+    def _place_clips(self, frame: int):
+        from mathutils import Vector
+
+        for empty, (point, normal) in zip(self.clip_empties, self._clip_planes(frame), strict=True):
+            empty.rotation_mode = "QUATERNION"
+            empty.rotation_quaternion = Vector(normal.tolist()).to_track_quat("Z", "Y")
+            empty.location = point.tolist()
+
+    def _clip_metadata(self, frame: int) -> dict:
+        """The cuts of this frame: planes as point and normal (world units), the crop in voxel index coordinates."""
+        planes = "; ".join(",".join(repr(float(v)) for v in (*point, *normal)) for point, normal in
+                           self._clip_planes(frame))
+        crop = ",".join(repr(float(v)) for v in (*self.job.crop[0], *self.job.crop[1])) if self.job.crop else ""
+        return {"clip_planes": planes or "none", "crop_box_index": crop or "none"}
 
     def _place_camera(self, frame: int):
         if self.job.camera_from:
@@ -171,6 +228,7 @@ class FrameRenderer:
             self.obj.volray.source_path = path
             _release_volume(previous)
         self._place_camera(frame)
+        self._place_clips(frame)
         if self.job.engine == "gpu":
             passes, meta = self._render_gpu(bpy, record)
         else:
@@ -217,17 +275,22 @@ class FrameRenderer:
         threshold = float(stats.get("early_termination", self.job.early_termination))
         cap, truncated = int(stats.get("max_steps", 0)), int(stats.get("truncated_rays", 0))
         notes = []
-        if abs(used - self.job.step) > 1e-6 * self.job.step:  # more than float32 rounding: a clamp
+        quality = {key: (repr(value) if isinstance(value, float) else value)
+                   for key, value in stats.items()
+                   if key.startswith("max_error_") and not key.endswith("_seconds")}  # no timings in files
+        if quality:
+            notes.append(stats["max_error_summary"])
+        elif abs(used - self.job.step) > 1e-6 * self.job.step:  # more than float32 rounding: a clamp
             notes.append(f"step {used:g} voxel used, not {self.job.step:g}")
         if truncated:
             notes.append(f"{truncated} rays cut short at {cap} segments per ray")
         record.notes = "; ".join(notes)
         return {"step_voxels_used": repr(used), "max_steps_per_ray": cap, "early_termination": repr(threshold),
                 "early_termination_bias_bound": repr(max(1.0 - threshold, 0.0)),
-                "notes": record.notes}
+                "notes": record.notes, **quality}
 
     def _render_reference(self, bpy, record, path):
-        from ..blender import engine, scene_volumes
+        from ..blender import clip_objects, engine, scene_volumes
         from ..core import reference
         from ..core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
 
@@ -243,8 +306,10 @@ class FrameRenderer:
         lut = tf_json.from_json(self.job.tf_json).bake(voxel_size=voxel)
         record.setup_seconds = time.perf_counter() - setup_start
         cast_start = time.perf_counter()
+        clipping = clip_objects.object_clipping(self.obj, depsgraph)  # the cuts the engine applies, this frame
         rgba, info = reference.render_reference(volume.array, texture_to_world, lut.lookup, view, projection,
-                                                width, height, mode=self.job.mode, isovalue=self.job.isovalue)
+                                                width, height, mode=self.job.mode, isovalue=self.job.isovalue,
+                                                clipping=clipping)
         record.raycast_seconds = time.perf_counter() - cast_start
         record.samples = int(info.samples)
         if self.job.mode == "iso":
@@ -283,14 +348,16 @@ class FrameRenderer:
 
         return {"version": volray_version(), "blender": bpy.app.version_string, "engine": self.job.engine,
                 "mode": self.job.mode, "tf_hash": self.job.tf_hash, "tf": self.job.tf_json,
-                "step_voxels": repr(self.job.step), "frame": frame, "source": Path(path).name,
+                "step_voxels": (repr(self.job.step) if not self.job.max_error
+                                else "chosen for max_error (step_voxels_used)"),
+                "frame": frame, "source": Path(path).name,
                 "isovalue": repr(self.job.isovalue) if self.job.mode == "iso" else "",
                 "evaluation": self.job.evaluation if self.job.mode in EVALUATED_MODES else "",
                 "camera": self.job.camera or f"from {Path(self.job.camera_from).name}",
                 "jitter": f"seed {frame + self.job.seed}" if self.job.jitter and self.job.engine == "gpu" else "off",
                 "premultiplied": "yes", "color_space": "linear Rec.709 (scene linear)",
                 "depth_unit": "world units along the camera axis; 1e10 where no hit",
-                "texture_to_world": matrix_text(self._texture_to_world(path))}
+                "texture_to_world": matrix_text(self._texture_to_world(path)), **self._clip_metadata(frame)}
 
     def _save_png(self, bpy, tmp: Path, passes):
         if self.job.engine == "gpu":

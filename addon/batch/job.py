@@ -19,7 +19,8 @@ from .args import BatchUsageError
 from .cameras import box_corners
 from .frames import has_frame_number, output_path
 
-__all__ = ["BatchJob", "InputError", "early_termination_text", "expose_openvdb", "frame_error_message", "plan_job"]
+__all__ = ["BatchJob", "InputError", "early_termination_text", "expose_openvdb", "frame_error_message", "plan_job",
+           "step_text"]
 
 
 class InputError(RuntimeError):
@@ -59,6 +60,9 @@ class BatchJob:
     box_corners: list = field(default_factory=list)
     evaluation: str = "exact"  # mip, minip, average, iso: core/choices.py EVALUATIONS
     early_termination: float = 1.0 - 1e-6  # args.BATCH_EARLY_TERMINATION; 1 is off
+    max_error: float = 0.0  # > 0: the engine chooses step, method and early termination (core/quality.py)
+    clip: list = field(default_factory=list)  # per plane: [first frame's X,Y,Z,NX,NY,NZ] (+ the last frame's)
+    crop: list | None = None  # [[I0, J0, K0], [I1, J1, K1]] in voxel index coordinates
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -87,6 +91,13 @@ class BatchJob:
         return self.output(frame).with_suffix(".png")
 
 
+def step_text(job: BatchJob) -> str:
+    """The job's step for the log line: the one asked for, or the max error it is chosen for."""
+    if job.engine == "gpu" and job.max_error > 0.0:
+        return f"max error {job.max_error:g} (step and method chosen per frame)"
+    return f"step {job.step:g} voxel"
+
+
 def early_termination_text(job: BatchJob) -> str:
     """How the job's rays stop early, for the log line.
 
@@ -95,6 +106,8 @@ def early_termination_text(job: BatchJob) -> str:
     >>> early_termination_text(job)
     'early termination 0.99 (colour lost <= 0.01)'
     """
+    if job.engine == "gpu" and job.max_error > 0.0:
+        return "early termination chosen for the max error"
     if job.engine != "gpu" or job.early_termination >= 1.0:
         return "no early termination"
     return f"early termination {job.early_termination:g} (colour lost <= {1.0 - job.early_termination:.2g})"
@@ -154,12 +167,18 @@ def _read_options(args, path: Path) -> dict:
         expose_openvdb()
         if args.grid:
             options["grid"] = args.grid
+    if getattr(args, "series", None):
+        options["series"] = args.series  # read_volume refuses it for anything but DICOM, time_index likewise
+    if getattr(args, "time_index", 0):
+        options["time_index"] = args.time_index
     return options
 
 
 def _find_volume(spec: str):
-    """``(first file, sequence dict or None)``: a pattern (#, %0Nd) or a numbered member of >1 files is a series."""
+    """``(first file, sequence dict or None)``: a pattern (#, %0Nd) or a numbered member of >1 files is a series,
+    except a slice of a volume its reader assembles (DICOM, 2D TIFF); a folder is a DICOM series or TIFF stack."""
     from ..io.errors import VolumeReadError
+    from ..io.formats import member_is_slice
     from ..io.sequence import find_sequence
 
     path = Path(spec).expanduser().absolute()
@@ -167,6 +186,8 @@ def _find_volume(spec: str):
     if not is_pattern:
         if not path.exists():
             raise InputError(f"cannot read {spec}: the file does not exist")
+        if path.is_dir() or member_is_slice(path):
+            return path, None
         if not path.is_file():
             raise InputError(f"cannot read {spec}: it is not a file")
         try:
@@ -237,6 +258,17 @@ def _scene_defaults(blend: str) -> dict:
             bpy.data.objects.remove(camera)
 
 
+def _check_crop(crop, shape_zyx) -> None:
+    """A --crop box that misses the volume's voxels would render nothing: refused before any frame."""
+    if crop is None:
+        return
+    extent = [n - 0.5 for n in shape_zyx[::-1]]
+    if not all(lo < hi_n and hi > -0.5 for lo, hi, hi_n in zip(crop[0], crop[1], extent, strict=True)):
+        size = " x ".join(str(n) for n in shape_zyx[::-1])
+        raise BatchUsageError(f"--crop {','.join(f'{v:g}' for v in (*crop[0], *crop[1]))} lies outside the volume "
+                              f"({size} voxels: index coordinates -0.5 .. n - 0.5 on each axis)")
+
+
 def plan_job(args) -> BatchJob:
     """Check the inputs and resolve every default; raises ``InputError`` (exit 1) or ``BatchUsageError`` (exit 2).
 
@@ -278,6 +310,7 @@ def plan_job(args) -> BatchJob:
     size = args.size or (scene_defaults["size"] if scene_defaults else (512, 512))
     isovalue = args.isovalue if args.isovalue is not None else 0.5 * (tf.domain[0] + tf.domain[1])
     corners = box_corners(volume.texture_to_object).tolist()
+    _check_crop(getattr(args, "crop", None), volume.array.shape)
     return BatchJob(
         volume=str(first),
         read_options=options, sequence=sequence, tf_json=tf_json.to_json(tf), tf_hash=tf.content_hash(),
@@ -287,4 +320,6 @@ def plan_job(args) -> BatchJob:
         base_frame=sequence["frames"][0] if sequence is not None else 1, frames=frames,
         out=str(Path(args.out).absolute()), png=args.png, half=args.half, engine=args.engine, jitter=args.jitter,
         seed=args.seed, box_corners=corners, evaluation=getattr(args, "evaluation", "exact"),
-        early_termination=float(args.early_termination))
+        early_termination=float(args.early_termination), max_error=float(getattr(args, "max_error", None) or 0.0),
+        clip=[[list(pose) for pose in plane] for plane in getattr(args, "clip", [])],
+        crop=[list(c) for c in args.crop] if getattr(args, "crop", None) else None)

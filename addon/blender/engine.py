@@ -14,7 +14,7 @@ import numpy as np
 from ..core.camera import as_matrix
 from ..core.version import volray_version
 from . import scene_volumes, session, viewport
-from .scene_draw import SEED_PROPERTY, draw_scene, jitter_seed
+from .scene_draw import SEED_PROPERTY, choose_quality, draw_scene, jitter_seed
 
 __all__ = ["VolRayRenderEngine", "SEED_PROPERTY", "SAMPLES_PASS", "render_size", "camera_matrices", "camera_depth"]
 
@@ -89,8 +89,14 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         if self.test_break():  # Esc, or a cancelled job: nothing is drawn or written
             return
         draw_start = time.perf_counter()
+        choice = None
         try:
-            frame = draw_scene(depsgraph, view, projection, width, height, viewport=False)
+            if scene.volray.max_error > 0.0:
+                frame, choice = self._render_to_max_error(depsgraph, view, projection, width, height)
+                if frame is None:
+                    return
+            else:
+                frame = draw_scene(depsgraph, view, projection, width, height, viewport=False)
         except scene_volumes.SceneVolumeError as exc:
             self._fail(str(exc))
             return
@@ -101,20 +107,39 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         draw_seconds = time.perf_counter() - draw_start
         if self.test_break():
             return
+        if choice is not None:
+            frame.stats.update(choice.as_stats())
         self._write_result(frame, width, height, view, projection, _stamp_fields(depsgraph, frame, view, projection))
         self.update_progress(1.0)
-        # Reading, table baking, GPU upload and read-back: the draw's time outside ray casting and compiling.
-        setup_seconds = max(draw_seconds - frame.seconds - frame.stats.get("compile_seconds", 0.0), 0.0)
+        # Reading, table baking, GPU upload and read-back: the draw's time outside ray casting and compiling
+        # (and outside a max-error render's probes, reported apart).
+        search_seconds = choice.search_seconds + choice.check_seconds if choice is not None else 0.0
+        setup_seconds = max(draw_seconds - search_seconds - frame.seconds - frame.stats.get("compile_seconds", 0.0),
+                            0.0)
         last.stats.update(seconds=frame.seconds, samples=frame.total_samples, truncated_rays=frame.truncated_rays,
                           width=width, height=height, draw_seconds=draw_seconds, setup_seconds=setup_seconds,
                           view_matrix=np.asarray(view, np.float64).tolist(),
                           projection_matrix=np.asarray(projection, np.float64).tolist(), **frame.stats)
+        if choice is not None:
+            self.report({"INFO"} if choice.certified else {"WARNING"}, f"VolRay: {choice.describe()}")
         if frame.truncated_rays:
             self.report({"WARNING"}, f"VolRay: {frame.truncated_rays} rays were cut short at the limit of "
                                      f"{frame.stats.get('max_steps', '?')} segments per ray (step "
                                      f"{frame.stats.get('step_voxels', 0.0):g} voxel); raise the step or Max Steps")
         for warning in frame.stats.get("warnings", ()):
             self.report({"WARNING"}, f"VolRay: {warning}")
+
+    def _render_to_max_error(self, depsgraph, view, projection, width, height):
+        """Probes choose the march (``core.quality``), then the frame is drawn and certified on every pixel;
+        ``(None, None)`` when cancelled."""
+        from ..core.quality import certify_frame
+
+        choice = choose_quality(depsgraph, view, projection, width, height)
+        if self.test_break():
+            return None, None
+        self.update_progress(0.5)
+        return certify_frame(lambda setting: draw_scene(depsgraph, view, projection, width, height, viewport=False,
+                                                        setting=setting), choice)
 
     def update_render_passes(self, scene=None, renderlayer=None):
         """Declare VolRay's passes so the compositor and multilayer EXR output see them."""
@@ -164,10 +189,13 @@ def _stamp_fields(depsgraph, frame, view=None, projection=None) -> dict:
         modes.append(obj.volray.mode)
         hashes.append(scene_volumes.object_tf(obj, loaded.volume, loaded.key).content_hash())
     return {"VolRay Version": volray_version(), "VolRay Engine": "gpu", "VolRay Mode": ",".join(modes),
-            "VolRay TF Hash": ",".join(hashes), "VolRay Step": f"{scene.volray.step_voxels:g} voxels",
+            "VolRay TF Hash": ",".join(hashes),
+            "VolRay Step": f"{frame.stats.get('step_voxels', scene.volray.step_voxels):g} voxels",
             "VolRay Step World": repr(float(frame.stats.get("step_world", 0.0))),
             "VolRay Jitter": f"seed {jitter_seed(scene)}" if scene.volray.jitter else "off",
-            "VolRay Early Termination": repr(float(scene.volray.early_termination)),
+            "VolRay Early Termination": repr(float(frame.stats.get("early_termination",
+                                                                   scene.volray.early_termination))),
+            **({"VolRay Max Error": frame.stats["max_error_summary"]} if "max_error_summary" in frame.stats else {}),
             **({} if view is None else {"VolRay View Matrix": matrix_text(view),
                                         "VolRay Projection Matrix": matrix_text(projection)})}
 

@@ -7,9 +7,12 @@ from ..core.choices import EVALUATED_MODES
 
 def draw_render_settings(layout, settings):
     """Scene-wide quality and limits (Properties > Render and the 3D view's sidebar)."""
-    layout.prop(settings, "step_voxels")
-    layout.prop(settings, "early_termination")
-    layout.prop(settings, "preintegrated")
+    layout.prop(settings, "max_error")
+    chosen = layout.column()
+    chosen.active = settings.max_error <= 0.0  # a final render with a max error chooses these itself
+    chosen.prop(settings, "step_voxels")
+    chosen.prop(settings, "early_termination")
+    chosen.prop(settings, "preintegrated")
     layout.prop(settings, "skipping")
     if settings.skipping:
         layout.prop(settings, "proxy_start")
@@ -34,6 +37,20 @@ def draw_object_settings(layout, settings):
     if settings.use_sequence:
         layout.prop(settings, "frame_offset")
         layout.prop(settings, "frame_mode")
+    draw_clip_objects(layout, settings)
+
+
+def draw_clip_objects(layout, settings):
+    """The clip entries: an object (Empty: plane; with bounds: crop box) and the side kept, each removable."""
+    box = layout.box()
+    header = box.row()
+    header.label(text="Clipping", icon="MOD_BOOLEAN")
+    header.operator("volray.clip_add", text="", icon="ADD")
+    for index, entry in enumerate(settings.clip_objects):
+        row = box.row(align=True)
+        row.prop(entry, "object", text="")
+        row.prop(entry, "keep", text="")
+        row.operator("volray.clip_remove", text="", icon="X").index = index
 
 
 class VOLRAY_PT_render(bpy.types.Panel):

@@ -5,9 +5,17 @@ data is (re)loaded through the data cache on file load, undo and render.
 """
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
 
-from ..core.choices import EVALUATIONS, OBJECT_FRAME_MODES, RENDER_MODES, enum_items
+from ..core.choices import CLIP_KEEP, EVALUATIONS, OBJECT_FRAME_MODES, RENDER_MODES, enum_items
 from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
 from .tf_tree import TREE_IDNAME
 
@@ -35,6 +43,23 @@ def frame_mode_property():
         description="Which file is drawn at frames before the first or after the last file",
         items=FRAME_MODE_ITEMS,
         default="extend",
+    )
+
+
+class VolRayClipObject(bpy.types.PropertyGroup):
+    """One clip entry of a volume: an Empty (a plane) or an object with bounds (a crop box), read every frame."""
+
+    object: PointerProperty(
+        name="Clip Object",
+        description="An Empty cuts at its local XY plane; any other object crops to its bounding box (rotated and "
+                    "scaled with it); its animation is followed",
+        type=bpy.types.Object,
+    )
+    keep: EnumProperty(
+        name="Keep",
+        description="Which side of the clip object stays visible",
+        items=enum_items(CLIP_KEEP),
+        default="inside",
     )
 
 
@@ -104,6 +129,11 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
     )
     frame_offset: frame_offset_property()
     frame_mode: frame_mode_property()
+    clip_objects: CollectionProperty(
+        name="Clip Objects",
+        description="Clip planes (Empties, at most 8) and a crop box (an object with bounds) cutting this volume",
+        type=VolRayClipObject,
+    )
 
 
 class VolRayRenderSettings(bpy.types.PropertyGroup):
@@ -113,6 +143,15 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
                      "takes at most Max Steps segments, so a tiny step may cut long rays short: they are counted "
                      "and reported)"),
         default=0.5, min=STEP_VOXELS_MIN, soft_min=0.05, soft_max=4.0, precision=3,
+    )
+    max_error: FloatProperty(
+        name="Max Error",
+        description=("0: render with the Step, Early Termination and Pre-Integration below. Above 0: final renders "
+                     "(F12, batch) choose the cheapest step, method and early termination whose estimated max "
+                     "error of the linear premultiplied RGBA is at most this (1/255 = 0.0039), from probe renders "
+                     "on every 4th pixel, and report the estimate in the render stats and the EXR; the viewport "
+                     "keeps the Step"),
+        default=0.0, min=0.0, max=0.5, soft_max=0.02, precision=5, step=0.01,
     )
     early_termination: FloatProperty(
         name="Early Termination",
@@ -169,7 +208,7 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
     )
 
 
-_CLASSES = (VolRayObjectSettings, VolRayRenderSettings)
+_CLASSES = (VolRayClipObject, VolRayObjectSettings, VolRayRenderSettings)
 
 
 def register():

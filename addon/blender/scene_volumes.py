@@ -16,7 +16,7 @@ from ..core.choices import EVALUATED_MODES
 from ..io import tf_json
 from ..render import draw_items
 from ..render.params import MarchSettings
-from . import objects, session, tf_tree
+from . import clip_objects, objects, session, tf_tree
 
 
 class SceneVolumeError(RuntimeError):
@@ -153,7 +153,7 @@ def object_features(obj_settings, render_settings, tf=None) -> tuple:
     return tuple(features)
 
 
-def _draw_items(sv: SceneVolume, render_settings, step_world: float, view, projection) -> list:
+def _draw_items(sv: SceneVolume, render_settings, step_world: float, view, projection, clipping=None) -> list:
     state = session.current()
     settings = sv.obj.volray
     tf = object_tf(sv.obj, sv.volume, sv.key)
@@ -162,15 +162,16 @@ def _draw_items(sv: SceneVolume, render_settings, step_world: float, view, proje
         sv.volume.array, sv.matrix_world @ sv.volume.texture_to_object, tf, step_world=step_world,
         voxel_size=sv.world_voxel, mode=settings.mode, features=object_features(settings, render_settings, tf),
         isovalue=objects.isovalue_of(sv.obj), data_key=sv.key, view=view, projection=projection, limits=limits,
-        resources=state.resources, warnings=state.scene_warnings, name=sv.obj.name)
+        resources=state.resources, warnings=state.scene_warnings, name=sv.obj.name, clipping=clipping)
 
 
-def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None):
+def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None, setting=None):
     """Draw items for every visible VolRay object plus the world step for the scene.
 
     The step is ``step_voxels`` times the smallest world voxel length over the volumes, so
     every volume is sampled at least that finely. ``view`` and ``projection`` order the bricks
     of volumes too large for one texture. The draw's warnings go to the session's ``scene_warnings``.
+    ``setting`` (a ``core.quality.QualitySetting``) overrides the scene's pre-integration (max-error renders).
     """
     state = session.current()
     state.scene_warnings.clear()
@@ -179,32 +180,47 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
     volumes = [load_object(obj, matrix_world, frame) for obj, matrix_world in volray_objects(depsgraph)]
     step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
     render_settings = depsgraph.scene.volray
+    if setting is not None:
+        render_settings = _WithPreintegration(render_settings, setting.preintegrated)
     view = np.eye(4) if view is None else view
     projection = np.eye(4) if projection is None else projection
     items = []
     for sv in volumes:
-        items += _draw_items(sv, render_settings, step_world, view, projection)
+        clipping = clip_objects.object_clipping(sv.obj, depsgraph, state.scene_warnings)  # this frame's matrices
+        items += _draw_items(sv, render_settings, step_world, view, projection, clipping)
     state.resources.end_draw()
     return items, step_world
 
 
-def march_settings(scene, step_world: float, viewport: bool) -> MarchSettings:
+class _WithPreintegration:
+    """The scene's render settings with another pre-integration flag (read-only; nothing is written back)."""
+
+    def __init__(self, settings, preintegrated: bool):
+        self._settings, self.preintegrated = settings, bool(preintegrated)
+
+    def __getattr__(self, name):
+        return getattr(self._settings, name)
+
+
+def march_settings(scene, step_world: float, viewport: bool, setting=None) -> MarchSettings:
+    """The scene's march; ``setting`` (a ``core.quality.QualitySetting``) overrides its early termination."""
     rs = scene.volray
     return MarchSettings(
         step_world=step_world,
         jitter=rs.jitter_viewport if viewport else rs.jitter,
         jitter_seed=scene.frame_current,
-        early_termination=float(rs.early_termination),
+        early_termination=float(rs.early_termination if setting is None else setting.early_termination),
         max_steps=int(rs.max_steps),
     )
 
 
-def march_stats(scene, march: MarchSettings) -> dict:
+def march_stats(scene, march: MarchSettings, setting=None) -> dict:
     """The march settings a frame was actually drawn with, for the render stats and the batch metadata.
 
     The properties are float32 (0.001 is stored as 0.0010000000475), so these are the values used, not the
     ones asked for; ``early_termination_bias`` bounds the colour lost behind the rays (1 - threshold).
     """
     threshold = float(march.early_termination)
-    return {"step_voxels": float(scene.volray.step_voxels), "max_steps": int(march.max_steps),
+    step_voxels = float(scene.volray.step_voxels if setting is None else setting.step_voxels)
+    return {"step_voxels": step_voxels, "max_steps": int(march.max_steps),
             "early_termination": threshold, "early_termination_bias": max(1.0 - threshold, 0.0)}

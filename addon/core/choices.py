@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = [
-    "AUTO_WINDOWS", "BYTE_ORDERS", "Choice", "DTYPES", "ENGINES", "FRAME_MODES", "NONFINITE_FILLS",
+    "AUTO_WINDOWS", "BYTE_ORDERS", "CLIP_KEEP", "Choice", "DTYPES", "ENGINES", "FRAME_MODES", "NONFINITE_FILLS",
     "EVALUATED_MODES", "EVALUATIONS", "OBJECT_FRAME_MODES",
     "REF_UNITS", "RENDER_MODES", "TF_PRESETS", "WINDOW_MODES", "by_id", "enum_items", "ids",
 ]
@@ -112,6 +112,17 @@ NONFINITE_FILLS = (
     Choice("zero", "Zero", "Replace NaN and Inf voxels with 0"),
     Choice("min", "Smallest Value", "Replace NaN and Inf voxels with the smallest finite value"),
     Choice("none", "Keep", "Keep NaN and Inf voxels (they can blank whole rays); only count them"),
+)
+
+#: Which side of a clip object a volume keeps (object panel, ``volray render --clip`` keeps "inside"). An Empty is a
+#: plane (its location and local XY plane), any other object a crop box (its bounding box in its local space).
+CLIP_KEEP = (
+    Choice("inside", "Keep Inside",
+           "Plane (an Empty): keep the side its local Z axis points to; box (an object with bounds): keep what "
+           "is inside its bounding box"),
+    Choice("outside", "Keep Outside",
+           "Plane: keep the side opposite its local Z axis; a box keeps only its inside (cutting a box away would "
+           "leave two pieces of a ray), so a box set to outside is ignored with a warning"),
 )
 
 FRAME_MODES = (

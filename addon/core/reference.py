@@ -55,6 +55,7 @@ import numpy as np
 
 from .camera import pixel_rays, ray_box_intersect, safe_reciprocal, world_rays_to_texture
 from .choices import RENDER_MODES, ids
+from .clipping import clip_interval, texture_cuts
 from .preintegration import segment_integral
 from .segment_optics import composite_front_to_back, segment_opacity
 from .transfer_function import Lut
@@ -270,9 +271,15 @@ class _Rays:
         return self.o_tex[ray][(..., *extra, slice(None))] + t[..., None] * self.d_tex[ray][(..., *extra, slice(None))]
 
 
-def _texture_rays(origins, dirs, texture_to_world):
+def _texture_rays(origins, dirs, texture_to_world, clipping=None):
+    """Texture-space rays and their interval in the box, cut by the clip planes and crop box as the shader cuts it
+    (``core.clipping``): the clipped-away parts are outside the interval, so nothing there is integrated."""
     o_tex, d_tex = world_rays_to_texture(origins, dirs, texture_to_world)
     t_start, t_end, hit = ray_box_intersect(o_tex, d_tex)
+    if clipping is not None and clipping.active:
+        planes, box = texture_cuts(clipping, texture_to_world)
+        t_start, t_end, hit = clip_interval(o_tex, d_tex, t_start, t_end, planes, box)
+        t_start, t_end = np.where(hit, t_start, 0.0), np.where(hit, t_end, 0.0)
     return o_tex, d_tex, t_start, t_end, hit
 
 
@@ -864,7 +871,8 @@ def _settings(settings, overrides):
     return replace(settings, **overrides) if overrides else settings
 
 
-def render_rays_reference(array, texture_to_world, classify, origins, dirs, settings=None, **overrides):
+def render_rays_reference(array, texture_to_world, classify, origins, dirs, settings=None, clipping=None,
+                          **overrides):
     """Converged float64 render of arbitrary world rays (``origins``, unit ``dirs``: ``[..., 3]``).
 
     Parameters
@@ -879,6 +887,8 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     origins, dirs : array_like, shape (..., 3)
         World rays; ``t`` (world distance from the origin) starts at 0.
     settings : ReferenceSettings, optional
+    clipping : core.clipping.Clipping, optional
+        World-space clip planes and crop box: each ray's interval is cut to them, as on the GPU.
     **overrides
         Fields of ``ReferenceSettings`` to replace (``mode="mip"``, ``tolerance=1e-9`` ...).
 
@@ -922,7 +932,8 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     chunk = max(1, min(settings.chunk_rays, int(settings.memory_mb * 2**20 // per_ray)))
     for b0 in range(0, len(flat_origins), _RAY_BLOCK):  # rays in blocks: working memory independent of their number
         block = slice(b0, b0 + _RAY_BLOCK)
-        o_tex, d_tex, t_start, t_end, hit = _texture_rays(flat_origins[block], flat_dirs[block], texture_to_world)
+        o_tex, d_tex, t_start, t_end, hit = _texture_rays(flat_origins[block], flat_dirs[block], texture_to_world,
+                                                          clipping)
         info.rays_hit += int(hit.sum())
         hit_index = np.nonzero(hit)[0]
         for c0 in range(0, len(hit_index), chunk):
@@ -951,7 +962,8 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     return out.reshape(shape + (4,)), info
 
 
-def render_reference(array, texture_to_world, classify, view, projection, width, height, settings=None, **overrides):
+def render_reference(array, texture_to_world, classify, view, projection, width, height, settings=None, clipping=None,
+                     **overrides):
     """Converged float64 reference image ``[height, width, 4]`` (row 0 = bottom) and its ``RenderInfo``.
 
     Rays per CONVENTIONS.md (``camera.pixel_rays``); everything else as ``render_rays_reference``.
@@ -971,7 +983,7 @@ def render_reference(array, texture_to_world, classify, view, projection, width,
     for r0 in range(0, int(height), band):  # rows in bands: the rays of a large image are never all held
         rows = slice(r0, min(r0 + band, int(height)))
         origins, dirs = pixel_rays(view, projection, width, height, rows=rows)
-        rgba, part = render_rays_reference(array, texture_to_world, classify, origins, dirs, settings)
+        rgba, part = render_rays_reference(array, texture_to_world, classify, origins, dirs, settings, clipping)
         if image is None:
             image = np.zeros((int(height), int(width), 4))
         image[rows] = rgba
@@ -1003,7 +1015,7 @@ def _segment_edges(t_start, t_end, dt, jitter):
     return np.concatenate([t_start[:, None], b, t_end[:, None]], axis=1)
 
 
-def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, jitter=0.0, table=None):
+def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, jitter=0.0, table=None, clipping=None):
     """The GPU's discretisation in float64: exact-length segments, midpoint-sampled or pre-integrated.
 
     Parameters
@@ -1017,6 +1029,8 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     table : PreintegrationTable, optional
         Pre-integrate with this table (``core.preintegration``: any step) instead of plain midpoint sampling:
         each segment from its front, midpoint and back values, as the shader does.
+    clipping : core.clipping.Clipping, optional
+        Clip planes and crop box (world space), as ``render_rays_reference``.
 
     Returns
     -------
@@ -1042,7 +1056,7 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     if np.any((jitter < 0) | (jitter >= 1)):
         raise ValueError("jitter must lie in [0, 1)")
     o_tex, d_tex, t_start, t_end, hit = _texture_rays(
-        origins.reshape(-1, 3), np.reshape(dirs, (-1, 3)), texture_to_world
+        origins.reshape(-1, 3), np.reshape(dirs, (-1, 3)), texture_to_world, clipping
     )
     out = np.zeros((len(hit), 4))
     info = StepInfo(dt=float(dt), rays_hit=int(hit.sum()))
@@ -1072,7 +1086,8 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     return out.reshape(shape + (4,)), info
 
 
-def render_stepped(array, texture_to_world, classify, view, projection, width, height, dt, jitter=0.0, table=None):
+def render_stepped(array, texture_to_world, classify, view, projection, width, height, dt, jitter=0.0, table=None,
+                   clipping=None):
     """``render_rays_stepped`` for the pixel rays of a camera: ``[height, width, 4]`` and ``StepInfo``.
 
     ``jitter`` may be an ``[height, width]`` array (the shader's per-pixel jitter).
@@ -1086,4 +1101,4 @@ def render_stepped(array, texture_to_world, classify, view, projection, width, h
     (True, 16)
     """
     origins, dirs = pixel_rays(view, projection, width, height)
-    return render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, jitter, table)
+    return render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, jitter, table, clipping)

@@ -18,7 +18,8 @@ from .resource_cache import Resources, Uncached
 from .textures import GpuLut, GpuVolume
 
 __all__ = ["DrawItem", "Limits", "prepare_items", "make_draw_item", "make_bricked_items", "bake_tables",
-           "preintegration_table", "bake_gradient_table", "with_scene_depth", "camera_distance"]
+           "preintegration_table", "bake_gradient_table", "with_scene_depth", "with_clipping_feature",
+           "camera_distance"]
 
 MACRO_CELL = 8
 GRADIENT_TABLE_SIZE = 256
@@ -51,12 +52,19 @@ class DrawItem:
     sort_key: tuple = None  # front-to-back order; default: distance of the box centre
     upload: object = None  # bricks over the memory budget: called to upload just before drawing
     proxy_triangles: np.ndarray = None  # with proxy_start: faces around visible cells, texture coords
+    clipping: object = None  # with clipping: core.clipping.Clipping, world space
 
 
 def with_scene_depth(items, depth_texture):
     """Copies of the draw items whose rays end at opaque geometry (the 'scene_depth' feature)."""
     return [replace(it, features=tuple(sorted(set(it.features) | {"scene_depth"})), scene_depth=depth_texture)
             for it in items]
+
+
+def with_clipping_feature(features, clipping) -> tuple:
+    """The features, with 'clipping' exactly when ``clipping`` cuts anything (off, the program has no clip code)."""
+    features = tuple(f for f in features if f != "clipping")
+    return tuple(sorted(features + ("clipping",))) if clipping is not None and clipping.active else features
 
 
 def camera_distance(item: DrawItem, view) -> float:
@@ -105,21 +113,23 @@ class Limits:
 
 def prepare_items(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
                   features=(), isovalue=0.0, data_key=None, view=None, projection=None, limits: Limits = Limits(),
-                  resources: Resources | None = None, warnings=None, name="volume") -> list:
+                  resources: Resources | None = None, warnings=None, name="volume", clipping=None) -> list:
     """Draw items for one volume: its tables for the variant, then its voxels as one texture,
     as bricks (composite) or downsampled (other modes, with a warning appended to ``warnings``).
+    ``clipping`` (``core.clipping.Clipping``) adds the 'clipping' feature when it cuts anything.
 
     ``resources`` builds (and, for scene drawing, caches by ``data_key`` and TF content) every
     part; ``None`` builds everything anew (``Uncached``).
     """
     resources = Uncached() if resources is None else resources
-    features = tuple(features)
+    features = with_clipping_feature(features, clipping)
     # Anything with bake() is a TF here (benchmarks bake tables of their own); only cached drawing
     # needs the content hash, so a TF without one is keyed by identity.
     tf_key = (tf.content_hash() if hasattr(tf, "content_hash") else id(tf), voxel_size)
     lut = resources.cached("lut", tf_key, lambda: tf.bake(voxel_size=voxel_size))
     item = DrawItem(None, resources.gpu_lut(tf_key, lambda: lut), np.asarray(texture_to_world, np.float64), mode,
-                    features, isovalue=isovalue, macro_cell=MACRO_CELL, volume_size=array.shape[::-1])
+                    features, isovalue=isovalue, macro_cell=MACRO_CELL, volume_size=array.shape[::-1],
+                    clipping=clipping if "clipping" in features else None)
     if "preintegrated" in features:
         _add_preintegration(item, lut, tf_key, resources)
     if "gradient_opacity" in features:
@@ -246,17 +256,17 @@ def camera_index_position(view, projection, texture_to_world, shape_zyx) -> np.n
 
 
 def make_draw_item(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
-                   features=(), isovalue=0.0):
+                   features=(), isovalue=0.0, clipping=None):
     """One uncached draw item with the volume in a single texture (tests and benchmarks)."""
     (item,) = prepare_items(array, texture_to_world, tf, step_world=step_world, voxel_size=voxel_size, mode=mode,
-                            features=features, isovalue=isovalue)
+                            features=features, isovalue=isovalue, clipping=clipping)
     return item
 
 
 def make_bricked_items(array, texture_to_world, tf, view, projection, *, step_world: float, voxel_size: float,
-                       features=(), max_texture_size: int, brick_budget_bytes=None, lazy=False):
+                       features=(), max_texture_size: int, brick_budget_bytes=None, lazy=False, clipping=None):
     """Uncached composite items for a volume split into bricks (addon/core/bricking.py); with ``lazy``
     each brick is uploaded just before it is drawn and dropped after."""
     return prepare_items(array, texture_to_world, tf, step_world=step_world, voxel_size=voxel_size,
                          features=features, view=view, projection=projection,
-                         limits=Limits(max_texture_size, brick_budget_bytes, stream=lazy))
+                         limits=Limits(max_texture_size, brick_budget_bytes, stream=lazy), clipping=clipping)

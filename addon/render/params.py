@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.camera import ndc_ray_basis
+from ..core.clipping import MAX_CLIP_PLANES, texture_cuts
 
 __all__ = ["EARLY_TERMINATION_RANGE", "STEP_VOXELS_MIN", "VolrayParams", "MarchSettings", "pack_params"]
 
@@ -42,6 +43,8 @@ class VolrayParams(ctypes.Structure):
         ("brick_offset", Vec4),
         ("brick_lo", Vec4),
         ("brick_hi", Vec4),
+        ("clip_planes", Vec4 * MAX_CLIP_PLANES),
+        ("clip_box", Mat4),
     ]
 
 
@@ -80,14 +83,16 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
                 march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0,
                 occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), gradient_max=1.0, volume_size=(1, 1, 1),
                 brick_map=((1.0, 1.0, 1.0), (0.0, 0.0, 0.0)),
-                brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))) -> VolrayParams:
+                brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), clipping=None) -> VolrayParams:
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
     ``(lo, hi)`` in data units. The shader works in stored units (``data = stored * scale + offset``): every
     uniform given in data units (window, isovalue, gradient scales) is converted here, in float64, so the float32
     shader never sees subnormal, huge or offset values (docs/CONVENTIONS.md, "Storage"). The LUT width is floored
-    so a zero-width window is a step.
+    so a zero-width window is a step. ``clipping`` (``core.clipping.Clipping``, world space) is mapped to texture
+    space here, as the reference maps it (``core.clipping.texture_cuts``); the shader reads it with the 'clipping'
+    feature only.
     """
     if march.step_world <= 0 or not np.isfinite(march.step_world):
         raise ValueError(f"step must be a positive finite world length, got {march.step_world}")
@@ -117,4 +122,7 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     p.volume_size = _vec4(tuple(float(n) for n in volume_size))
     p.brick_scale, p.brick_offset = _vec4(brick_map[0]), _vec4(brick_map[1])
     p.brick_lo, p.brick_hi = _vec4(brick_box[0]), _vec4(brick_box[1])
+    planes, box = texture_cuts(clipping, texture_to_world)
+    p.clip_planes = (Vec4 * MAX_CLIP_PLANES)(*(_vec4(plane) for plane in planes))
+    p.clip_box = _mat4(box)
     return p

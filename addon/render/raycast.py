@@ -94,12 +94,21 @@ def _march_box(item: DrawItem):
     lo, hi = np.zeros(3), np.ones(3)
     boxes = [item.brick_box] if "bricked" in item.features else []
     boxes += [item.occupied_bounds] if "skipping" in item.features else []
+    boxes += [_crop_bounds(item)] if item.clipping is not None and item.clipping.box is not None else []
     for a, b in boxes:
         # The shader's slab test (ray_aabb) orders each axis' planes itself: a box given as (hi, lo) is the
         # same box to it (the empty occupancy's ((1, 1, 1), (0, 0, 0)) is the whole texture box).
         a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
         lo, hi = np.maximum(lo, np.minimum(a, b)), np.minimum(hi, np.maximum(a, b))
     return lo, hi
+
+
+def _crop_bounds(item: DrawItem):
+    """Texture-space bounds of the item's crop box (its corners' extent): no ray reaches a kept voxel outside."""
+    box_to_world = np.asarray(item.clipping.box, np.float64)
+    corners = np.array([[x, y, z, 1.0] for x in (0, 1) for y in (0, 1) for z in (0, 1)])
+    tex = corners @ (np.linalg.inv(np.asarray(item.texture_to_world, np.float64)) @ box_to_world).T
+    return tex[:, :3].min(axis=0), tex[:, :3].max(axis=0)
 
 
 def _convex_hull(points: np.ndarray) -> np.ndarray:
@@ -371,7 +380,7 @@ def draw_item(item: DrawItem, view, projection, width, height, march: MarchSetti
               "preint_size": item.preintegration.size if item.preintegration else 0,
               "occupied_bounds": item.occupied_bounds, "gradient_max": item.gradient_max,
               "volume_size": item.volume_size or item.volume.shape_zyx[::-1],
-              "brick_map": item.brick_map, "brick_box": item.brick_box}
+              "brick_map": item.brick_map, "brick_box": item.brick_box, "clipping": item.clipping}
     key = _frozen((args, kwargs))  # everything the block is packed from, so an unchanged key is an unchanged block
     ubo = cache.uniform_block(slot, key, lambda: pack_params(*args, **kwargs))
     proxy = _proxy_pass(item, view, projection, width, height, cache) if "proxy_start" in item.features else None
@@ -379,7 +388,7 @@ def draw_item(item: DrawItem, view, projection, width, height, march: MarchSetti
     color, aux = targets.color, targets.aux
     # The polygon depends on the camera, the size and the box only (not on the step or the TF).
     coverage_key = _frozen((view, projection, width, height, item.texture_to_world, item.features, item.brick_box,
-                            item.occupied_bounds))
+                            item.occupied_bounds, item.clipping))
     batch, partial = cache.coverage(slot, coverage_key, shader,
                                     lambda: coverage_triangles(item, view, projection, width, height))
     framebuffer = gpu.types.GPUFrameBuffer(color_slots=(color, aux))

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from volray.addon.core.camera import ndc_ray_basis, unproject
+from volray.addon.core.clipping import MAX_CLIP_PLANES
 from volray.addon.render.params import MarchSettings, VolrayParams, pack_params
 
 GLSL = Path(__file__).resolve().parents[2] / "gpu_shaders" / "volray_params.glsl"
@@ -17,13 +18,14 @@ STD140_SIZES = {"vec4": 16, "mat4": 64}
 def glsl_members():
     body = re.search(r"struct VolrayParams\s*{(.*?)};", GLSL.read_text(), re.DOTALL).group(1)
     body = re.sub(r"/\*.*?\*/", "", body, flags=re.DOTALL)
-    return re.findall(r"(vec4|mat4)\s+(\w+)\s*;", body)
+    return re.findall(r"(vec4|mat4)\s+(\w+)(?:\[(\d+)\])?\s*;", body)
 
 
 def test_struct_matches_glsl_members_and_size():
     members = glsl_members()
-    assert [name for _t, name in members] == [name for name, _c in VolrayParams._fields_]
-    assert ctypes.sizeof(VolrayParams) == sum(STD140_SIZES[t] for t, _n in members)
+    assert [name for _t, name, _n in members] == [name for name, _c in VolrayParams._fields_]
+    assert ctypes.sizeof(VolrayParams) == sum(STD140_SIZES[t] * int(n or 1) for t, _name, n in members)
+    assert dict((name, int(n)) for _t, name, n in members if n) == {"clip_planes": MAX_CLIP_PLANES}
     assert ctypes.sizeof(VolrayParams) % 16 == 0
 
 

@@ -261,6 +261,39 @@ def equal_error_rows(results: dict, targets=EQUAL_ERROR_TARGETS) -> list:
     return rows
 
 
+def max_error_rows(results: dict) -> list:
+    """Per ``--max-error`` record: its measured error and times beside the fastest swept VolRay setting (of the
+    same scene and size, any method but fetch-only) whose measured max error met the same target.
+
+    >>> sweep = [{"renderer": "volray", "scene": "a", "method": "m", "width": 8, "step_voxels": s,
+    ...           "time": {"median": t}, "error": {"max_abs": e}} for s, t, e in ((1, 1.0, 0.1), (0.5, 2.0, 0.01))]
+    >>> chosen = [{"scene": "a", "width": 8, "target": 0.01, "time": {"median": 1.5}, "search_seconds": 0.4,
+    ...            "check_seconds": 0.1,
+    ...            "error": {"max_abs": 0.008}, "step_voxels": 0.6, "settings": {"preintegrated": False}}]
+    >>> row = max_error_rows({"records": sweep, "max_error": chosen})[0]
+    >>> row["fastest_seconds"], row["ratio_frame"], row["ratio_with_search"], row["meets_target"]
+    (2.0, 0.75, 1.0, True)
+    """
+    rows = []
+    for rec in results.get("max_error", []):
+        target = rec["target"]
+        met = [r for r in results["records"] if r["renderer"] == "volray" and r["scene"] == rec["scene"]
+               and r.get("width") == rec["width"] and r["method"] != "fetch_only" and r.get("error")
+               and r["error"]["max_abs"] <= target]
+        fastest = min(met, key=lambda r: r["time"]["median"]) if met else None
+        seconds, search = rec["time"]["median"], rec["search_seconds"] + rec.get("check_seconds", 0.0)
+        best = fastest["time"]["median"] if fastest else None
+        rows.append({"scene": rec["scene"], "width": rec["width"], "target": target,
+                     "measured": rec["error"]["max_abs"], "meets_target": rec["error"]["max_abs"] <= target,
+                     "chosen": f"{'pre-integrated' if rec['settings']['preintegrated'] else 'plain'}, step "
+                               f"{rec['step_voxels']:.3g}", "seconds": seconds, "search_seconds": search,
+                     "fastest_seconds": best,
+                     "fastest_method": f"{fastest['method']} step {fastest['step_voxels']:g}" if fastest else None,
+                     "ratio_frame": seconds / best if best else None,
+                     "ratio_with_search": (seconds + search) / best if best else None})
+    return rows
+
+
 def frame_cost_rows(results: dict) -> list:
     """Per VolRay scene, method and image size: frame time and samples at step 1 over those at step 2 voxel.
 
@@ -374,6 +407,27 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
         for r in cost:
             lines.append(f"| {r['scene']} | {r['method']} | {r['width']} | {_ms(r['seconds_step2'])} | "
                          f"{_ms(r['seconds_step1'])} | {r['time_ratio']:.2f} | {r['samples_ratio']:.2f} |")
+        lines.append("")
+    chosen = max_error_rows(results)
+    if chosen:
+        lines += ["## Error-bounded quality (`--max-error`)", "",
+                  "VolRay chose step and method from probes on every 4th pixel (`addon/core/quality.py`); the "
+                  "full frame's max error is measured against the float64 reference. Beside it, the fastest swept "
+                  "setting whose measured max error met the same target (found only by rendering every setting).",
+                  "", "| scene | size | target | chosen | measured | frame (ms) | search (ms) | fastest swept (ms) "
+                  "| ratio (frame) | ratio (with search) |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- "
+                  "| --- |"]
+        lines.insert(len(lines) - 3, "Search: the probes; check: the full frame at twice the step that certifies it.")
+        lines.insert(len(lines) - 3, "")
+        for r in chosen:
+            def ratio(x):
+                return f"{x:.2f}" if x else "n/a"
+            lines.append(f"| {r['scene']} | {r['width']} | {r['target']:.3g} | {r['chosen']} | {r['measured']:.2e}"
+                         f"{'' if r['meets_target'] else ' (OVER)'} | {_ms(r['seconds'])} | "
+                         f"{_ms(r['search_seconds'])} | "
+                         f"{_ms(r['fastest_seconds']) if r['fastest_seconds'] else 'none met it'}"
+                         f"{' (' + r['fastest_method'] + ')' if r['fastest_method'] else ''} | "
+                         f"{ratio(r['ratio_frame'])} | {ratio(r['ratio_with_search'])} |")
         lines.append("")
     shares = fetch_share_rows(results)
     if shares:

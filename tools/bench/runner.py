@@ -103,7 +103,7 @@ def main(argv=None) -> int:
     ensure_bench_packages(log)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    from . import methods, report
+    from . import max_error, methods, report
     from .references import reference_image
     from .scenes import DEFAULT_SCENES, make_scene
 
@@ -136,7 +136,7 @@ def main(argv=None) -> int:
     machine = machine_info()
     machine.update({"gl_renderer": gl, "blender": bpy.app.version_string})
     machine["summary"] = f"{machine['cpu']} ({machine['cores']} cores), OpenGL {gl}, Blender {bpy.app.version_string}"
-    records = []
+    records, max_error_records = [], []
     scene_info = {}
     for n, scene in scenes.items():
         scene_info[n] = {"title": scene.title, "notes": scene.notes, "shape_zyx": list(scene.array.shape),
@@ -150,6 +150,8 @@ def main(argv=None) -> int:
             log(f"VolRay: scene {n} ({scene.title}) at {size}x{size}")
             records += run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride: methods.run_scene(
                 scene, ref, methods.methods_for(scene, quick), size, size, runs, warmup, stride, log))
+            max_error_records += run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride:
+                                            max_error.run_max_error(scene, ref, size, size, stride, runs, log=log))
             if scene.exact is not None and size == sizes[0]:
                 from volray.addon.core.camera import pixel_rays
 
@@ -196,12 +198,14 @@ def main(argv=None) -> int:
               "peer_scenes": peer_scenes, "peers": peer_names, "command": "./volray bench " + " ".join(
                   sys.argv[1:] if argv is None else argv)}
     results = {"schema_version": report.SCHEMA_VERSION, "generated": time.strftime("%Y-%m-%dT%H:%M:%S"),
-               "machine": machine, "config": config, "scenes": scene_info, "records": records, "peers": peers}
+               "machine": machine, "config": config, "scenes": scene_info, "records": records, "peers": peers,
+               "max_error": max_error_records}
     results["slopes"] = slopes(records)
     results["headline"] = report.headline(results)
     results["equal_error"] = report.equal_error_rows(results)
     results["frame_cost"] = report.frame_cost_rows(results)
     results["fetch_share"] = report.fetch_share_rows(results)
+    results["max_error_rows"] = report.max_error_rows(results)
     results["wall_seconds"] = time.perf_counter() - wall
     from . import plots
 
@@ -221,6 +225,11 @@ def main(argv=None) -> int:
         for t in row["targets"]:
             log(f"  {row['scene']:6s} {row['width']}px vs {row['peer']:6s} at {t['metric']} <= {t['label']}: VolRay "
                 f"{t['volray_seconds']} s ({t['volray_method']}), peer {t['peer_seconds']} s, speed-up {t['speedup']}")
+    for row in results["max_error_rows"]:
+        log(f"  max error {row['scene']} {row['width']}px <= {row['target']:.3g}: measured {row['measured']:.2e}, "
+            f"frame {row['seconds']} s + search {row['search_seconds']} s; fastest swept setting meeting it "
+            f"{row['fastest_seconds']} s ({row['fastest_method']}); ratio {row['ratio_frame']} / "
+            f"{row['ratio_with_search']} with the search")
     for row in results["frame_cost"]:
         log(f"  frame cost {row['scene']} {row['method']} {row['width']}px: step 1 / step 2 = "
             f"{row['time_ratio']:.2f} (samples x{row['samples_ratio']:.2f})")

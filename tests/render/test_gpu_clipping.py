@@ -1,0 +1,249 @@
+"""Clip planes and crop boxes (issue 16) on the GPU and in the float64 reference.
+
+The rays' intervals are cut at the planes and the box, so a uniform box integrates exactly over the clipped
+chord: ``alpha = 1 - exp(-kappa * chord)``, with the chord computed here from the world-space geometry (plane
+and box slabs in their own coordinates, not through ``core.clipping``). Tolerances as
+``test_gpu_closed_form.py``: 2e-5 inside, 2e-3 within a pixel of a silhouette; the other modes are compared
+with the reference renderers under the same cuts, with the tolerances of ``test_gpu_modes.py``.
+"""
+
+import numpy as np
+import pytest
+from gpu_harness import run_on_gpu
+from scenes import box_transform, camera, smooth_random_volume, smooth_tf, world_voxel
+from test_gpu_closed_form import CHAT, assert_matches, scaled_rotated
+
+W, H = 40, 32
+KAPPA = 1.7
+#: An oblique plane through the middle of the box, keeping the side its normal points to.
+PLANE_POINT, PLANE_NORMAL = (0.55, 0.5, 0.45), (0.6, -0.5, 0.8)
+
+
+def _slab(o, d, lo, hi):
+    """Interval of rays o + t d (t >= 0) inside the axis box [lo, hi] (float64; no ray here is axis-parallel)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = (lo - o) / d, (hi - o) / d
+    return np.maximum(np.nanmax(np.minimum(a, b), axis=-1), 0.0), np.nanmin(np.maximum(a, b), axis=-1)
+
+
+def _local(matrix, origins, dirs):
+    inv = np.linalg.inv(matrix)
+    return origins @ inv[:3, :3].T + inv[:3, 3], dirs @ inv[:3, :3].T
+
+
+def clipped_chord(view, projection, texture_to_world, plane=None, crop_to_world=None, planes=()):
+    """World length of each pixel ray inside the volume box, the planes' kept half-spaces and the crop box."""
+    from volray.addon.core.camera import pixel_rays
+
+    origins, dirs = pixel_rays(view, projection, W, H)
+    t0, t1 = _slab(*_local(texture_to_world, origins, dirs), 0.0, 1.0)
+    for point, normal in ([plane] if plane is not None else []) + list(planes):
+        point, normal = np.asarray(point), np.asarray(normal)
+        den = dirs @ normal
+        t_hit = ((point - origins) @ normal) / den
+        t0 = np.where(den > 0, np.maximum(t0, t_hit), t0)
+        t1 = np.where(den < 0, np.minimum(t1, t_hit), t1)
+    if crop_to_world is not None:
+        c0, c1 = _slab(*_local(crop_to_world, origins, dirs), 0.0, 1.0)
+        t0, t1 = np.maximum(t0, c0), np.minimum(t1, c1)
+    return np.clip(t1 - t0, 0.0, None)
+
+
+def closed_form(chord, kappa=KAPPA):
+    alpha = -np.expm1(-kappa * chord)
+    return np.concatenate([alpha[..., None] * CHAT, alpha[..., None]], axis=-1)
+
+
+def constant_classify(kappa=KAPPA):
+    return lambda v: (np.broadcast_to(CHAT, np.shape(v) + (3,)), np.full(np.shape(v), kappa))
+
+
+def gpu_uniform_box(view, projection, texture_to_world, clipping, step, features=(), shape=(6, 7, 5)):
+    from volray.addon.render import draw_items, raycast, textures
+    from volray.addon.render.params import MarchSettings
+
+    def job():
+        volume = textures.upload_volume(np.full(shape, 3.0, np.float32))
+        lut = textures.upload_lut(np.tile([[*CHAT, KAPPA]], (8, 1)).astype(np.float32), (0.0, 10.0))
+        item = draw_items.DrawItem(volume, lut, texture_to_world, clipping=clipping,
+                                   features=draw_items.with_clipping_feature(features, clipping))
+        return raycast.render_frame([item], view, projection, W, H, MarchSettings(step, early_termination=1.0))
+
+    return run_on_gpu(job)
+
+
+def plane_clipping():
+    from volray.addon.core.clipping import Clipping, plane_from_point_normal
+
+    return Clipping((plane_from_point_normal(PLANE_POINT, PLANE_NORMAL),))
+
+
+def crop_box():
+    """A rotated box overlapping one corner of the volume box (unit cube -> world)."""
+    c, s = np.cos(0.5), np.sin(0.5)
+    m = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) @ np.diag([0.7, 0.6, 0.8, 1.0])
+    m[:3, 3] = (0.45, 0.1, 0.3)
+    return m
+
+
+@pytest.mark.parametrize("cam", ["outside", "inside", "ortho"])
+def test_oblique_plane_gives_the_closed_form_of_the_clipped_chord(volray, cam):
+    from volray.addon.core.reference import render_reference
+
+    view, projection = camera(cam)
+    t2w = scaled_rotated(scale=(1.2, 0.9, 1.1), angle=0.3, offset=(0.0, 0.05, 0.0))
+    chord = clipped_chord(view, projection, t2w, plane=(PLANE_POINT, PLANE_NORMAL))
+    full = clipped_chord(view, projection, t2w)
+    assert (chord > 0.05).sum() > 50 and ((full > 0.05) & (chord < full - 0.05)).sum() > 50, "the plane must cut"
+    expected = closed_form(chord)
+    clipping = plane_clipping()
+    assert_matches(gpu_uniform_box(view, projection, t2w, clipping, step=0.05), expected)
+    ref, _info = render_reference(np.full((6, 7, 5), 3.0), t2w, constant_classify(), view, projection, W, H,
+                                  clipping=clipping)
+    assert np.abs(ref - expected).max() < 1e-9
+
+
+def test_crop_box_gives_the_closed_form(volray):
+    from volray.addon.core.clipping import Clipping
+    from volray.addon.core.reference import render_reference
+
+    view, projection = camera("outside")
+    t2w = np.eye(4)
+    crop = crop_box()
+    chord = clipped_chord(view, projection, t2w, crop_to_world=crop)
+    assert (chord > 0.05).sum() > 50
+    clipping = Clipping(box=tuple(map(tuple, crop)))
+    expected = closed_form(chord)
+    assert_matches(gpu_uniform_box(view, projection, t2w, clipping, step=0.05), expected)
+    ref, _info = render_reference(np.full((6, 7, 5), 3.0), t2w, constant_classify(), view, projection, W, H,
+                                  clipping=clipping)
+    assert np.abs(ref - expected).max() < 1e-9
+
+
+def test_planes_and_crop_box_together(volray):
+    from volray.addon.core.clipping import Clipping, plane_from_point_normal
+    from volray.addon.core.reference import render_reference
+
+    view, projection = camera("outside")
+    second = ((0.5, 0.5, 0.9), (-0.3, 0.2, -1.0))
+    chord = clipped_chord(view, projection, np.eye(4), planes=[(PLANE_POINT, PLANE_NORMAL), second],
+                          crop_to_world=crop_box())
+    assert (chord > 0.05).sum() > 20
+    clipping = Clipping((plane_from_point_normal(PLANE_POINT, PLANE_NORMAL), plane_from_point_normal(*second)),
+                        box=tuple(map(tuple, crop_box())))
+    expected = closed_form(chord)
+    assert_matches(gpu_uniform_box(view, projection, np.eye(4), clipping, step=0.05), expected)
+    ref, _info = render_reference(np.full((6, 7, 5), 3.0), np.eye(4), constant_classify(), view, projection, W, H,
+                                  clipping=clipping)
+    assert np.abs(ref - expected).max() < 1e-9
+
+
+def test_clipped_away_pixels_equal_an_empty_volume_and_take_no_samples(volray):
+    view, projection = camera("outside")
+    from volray.addon.core.clipping import Clipping, plane_from_point_normal
+
+    step, plane = 0.05, ((0.6, 0.5, 0.5), (1.0, 0.3, 0.2))
+    clipping = Clipping((plane_from_point_normal(*plane),))
+    frame = gpu_uniform_box(view, projection, np.eye(4), clipping, step)
+    chord = clipped_chord(view, projection, np.eye(4), plane=plane)
+    full = clipped_chord(view, projection, np.eye(4))
+    gone = (full > 0.05) & (chord == 0.0)
+    assert gone.sum() > 20
+    assert np.all(frame.color[gone] == 0.0) and np.all(frame.samples[gone] == 0.0) and np.all(frame.depth[gone] == -1)
+    interior = (chord > 2 * step) & ~gone
+    expected = np.ceil(chord / step)
+    assert np.abs(frame.samples - expected)[interior].max() <= 1  # segments of the clipped chord only
+    unclipped = gpu_uniform_box(view, projection, np.eye(4), None, step)
+    assert frame.total_samples < unclipped.total_samples
+
+
+def test_crop_box_outside_the_volume_draws_nothing(volray):
+    from volray.addon.core.clipping import Clipping
+
+    far = np.diag([0.5, 0.5, 0.5, 1.0])
+    far[:3, 3] = (3.0, 3.0, 3.0)
+    frame = gpu_uniform_box(*camera("outside"), np.eye(4), Clipping(box=tuple(map(tuple, far))), step=0.05)
+    assert frame.color.max() == 0.0 and frame.total_samples == 0
+
+
+# -- every mode --------------------------------------------------------------------------------------------------
+
+
+def gpu_volume(array, t2w, tf, view, proj, clipping, mode="composite", features=(), step_voxels=0.5, isovalue=0.0,
+               limit=None):
+    from volray.addon.render import draw_items, raycast
+    from volray.addon.render.params import MarchSettings
+
+    voxel = world_voxel(t2w, array.shape)
+    step = step_voxels * voxel
+
+    def job():
+        if limit is None:
+            items = [draw_items.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel, mode=mode,
+                                               features=features, isovalue=isovalue, clipping=clipping)]
+        else:
+            items = draw_items.make_bricked_items(array, t2w, tf, view, proj, step_world=step, voxel_size=voxel,
+                                                  features=features, max_texture_size=limit, clipping=clipping)
+        return raycast.render_frame(items, view, proj, W, H, MarchSettings(step, early_termination=1.0))
+
+    return run_on_gpu(job), step
+
+
+@pytest.fixture(scope="module")
+def scene(volray):
+    array = smooth_random_volume()
+    t2w = box_transform()
+    centre = t2w @ np.array([0.5, 0.5, 0.5, 1.0])
+    from volray.addon.core.clipping import Clipping, plane_from_point_normal
+
+    clipping = Clipping((plane_from_point_normal(centre[:3], (0.4, -0.7, 0.6)),))
+    return array, t2w, world_voxel(t2w, array.shape), clipping
+
+
+@pytest.mark.parametrize("features", [(), ("preintegrated",), ("skipping", "shading"), ("bricked",)])
+def test_composite_variants_honour_the_plane(scene, features):
+    from volray.addon.core.reference import render_stepped
+    from volray.addon.render.draw_items import preintegration_table
+
+    array, t2w, voxel, clipping = scene
+    tf = smooth_tf()
+    view, proj = camera("outside")
+    limit = 12 if "bricked" in features else None
+    gpu_features = tuple(f for f in features if f != "bricked")
+    frame, step = gpu_volume(array, t2w, tf, view, proj, clipping, features=gpu_features, limit=limit)
+    lut = tf.bake(voxel_size=voxel)
+    table = preintegration_table(lut) if "preintegrated" in features else None
+    ref, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table, clipping=clipping)
+    unclipped, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table)
+    assert np.abs(ref - unclipped).max() > 0.1, "the plane must change the image"
+    tolerance = 2e-2 if "shading" in features else 2e-3  # the reference has no shading: compare alpha only then
+    channels = slice(3, 4) if "shading" in features else slice(0, 4)
+    assert np.abs(frame.color - ref)[..., channels].max() < tolerance
+
+
+@pytest.mark.parametrize("mode, evaluation", [("mip", "exact"), ("minip", "exact"), ("average", "exact"),
+                                              ("iso", "exact"), ("mip", "sampled"), ("average", "sampled"),
+                                              ("iso", "sampled")])
+def test_other_modes_honour_the_plane(scene, mode, evaluation):
+    from volray.addon.core.reference import render_reference
+
+    array, t2w, voxel, clipping = scene
+    tf = smooth_tf()
+    view, proj = camera("outside")
+    features = ("sampled",) if evaluation == "sampled" else ()
+    frame, _ = gpu_volume(array, t2w, tf, view, proj, clipping, mode=mode, features=features, step_voxels=0.25,
+                          isovalue=0.6)
+    lookup = tf.bake(voxel_size=voxel).lookup
+    ref, _ = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6, clipping=clipping)
+    unclipped, _ = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6)
+    assert np.abs(ref - unclipped).max() > 0.05, "the plane must change the image"
+    hit = ref[..., 3] > 0
+    if mode == "iso":
+        both = hit & (frame.color[..., 3] > 0)
+        assert both.sum() > 50 and (hit != (frame.color[..., 3] > 0)).mean() < 0.03
+        assert np.median(np.abs(frame.color - ref)[both]) < 5e-3
+        return
+    assert hit.sum() > 100
+    np.testing.assert_array_equal(frame.color[..., 3] > 0, hit)
+    assert np.abs(frame.color - ref)[hit].max() < (0.02 if evaluation == "exact" else 0.05)
+    assert np.abs(frame.color - ref)[hit].mean() < (2e-3 if evaluation == "exact" else 5e-3)

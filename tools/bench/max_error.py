@@ -1,0 +1,82 @@
+"""Error-bounded quality in the benchmark: ``core.quality.choose_quality`` on each scene, for each target error.
+
+The probes and the final frame go through the product's draw items and ray caster, with the product's default
+features (empty-space skipping on), no jitter, as the sweep. A record (family ``max_error``) holds what was chosen,
+the estimate, the measured error of the full frame against the float64 reference, the final frame's time (median
+of ``runs``), the search's (every probe, wall clock, once) and the certificate's (the frame at twice the step).
+``report.max_error_rows`` sets them beside the fastest swept setting that met the same target.
+"""
+
+from __future__ import annotations
+
+import time
+from types import SimpleNamespace
+
+from .methods import _lattice
+from .report import timing_stats
+from .scenes import scene_camera
+
+TARGETS = (1 / 255, 1e-3)
+
+
+def _renderer(scene, view, proj):
+    from volray.addon.render import draw_items, raycast
+    from volray.addon.render.params import MarchSettings
+
+    items, caches = {}, {}
+
+    def render(setting, width, height):
+        # One item per method, uploaded once, as the engine's resource cache keeps them (the step only sets
+        # the march; it reaches the item for bricking, which these scenes do not need).
+        key = setting.preintegrated
+        if key not in items:
+            features = ("preintegrated", "skipping") if setting.preintegrated else ("skipping",)
+            items[key] = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf,
+                                                   step_world=scene.voxel_size, voxel_size=scene.voxel_size,
+                                                   features=features)
+            caches[key] = raycast.FrameCache()
+        march = MarchSettings(setting.step_voxels * scene.voxel_size, early_termination=setting.early_termination)
+        return raycast.render_frame([items[key]], view, proj, width, height, march, cache=caches[key])
+
+    return render
+
+
+def run_max_error(scene, reference, width, height, stride, runs, targets=TARGETS, log=print) -> list:
+    """One record per target: the choice, its estimate and measured error, final and search times."""
+    from volray.addon.core.metrics import image_error
+    from volray.addon.core.quality import certify_frame, choose_quality, probe_size
+    from volray.addon.render.params import STEP_VOXELS_MIN
+
+    view, proj = scene_camera(scene, width, height)
+    render = _renderer(scene, view, proj)
+    probe_w, probe_h = probe_size(width, height)
+    records = []
+    for target in targets:
+        def probe(setting):
+            frame = render(setting, probe_w, probe_h)
+            return SimpleNamespace(color=frame.color, seconds=frame.seconds, samples=frame.total_samples)
+
+        start = time.perf_counter()
+        choice = choose_quality(probe, target, min_step=STEP_VOXELS_MIN)
+        search_wall = time.perf_counter() - start
+        _frame, choice = certify_frame(lambda setting: render(setting, width, height), choice)
+        frames = [render(choice.setting, width, height) for _ in range(runs)]
+        stats = timing_stats([f.seconds for f in frames])
+        error = image_error(_lattice(frames[-1].color, stride), reference)
+        s = choice.setting
+        records.append({
+            "renderer": "volray", "scene": scene.name, "method": "max_error", "family": "max_error",
+            "target": target, "width": width, "height": height, "step_voxels": s.step_voxels,
+            "settings": {"preintegrated": s.preintegrated, "early_termination": s.early_termination,
+                         "features": ["preintegrated", "skipping"] if s.preintegrated else ["skipping"],
+                         "jitter": False, "probe_size": [probe_w, probe_h]},
+            "estimate": choice.estimate, "certified": choice.certified, "order": choice.order,
+            "probes": choice.probes, "search_seconds": search_wall, "check_seconds": choice.check_seconds,
+            "search_raycast_seconds": sum(p["seconds"] for p in choice.probes),
+            "time": stats, "samples": frames[-1].total_samples, "error": error,
+            "meets_target": bool(error["max_abs"] <= target)})
+        log(f"  {scene.name:7s} max error {target:.3g}: {s.describe()}, estimate {choice.estimate:.2e}, measured "
+            f"{error['max_abs']:.2e} ({'ok' if error['max_abs'] <= target else 'OVER'}), frame "
+            f"{stats['median'] * 1e3:.1f} ms, search {search_wall * 1e3:.0f} ms ({len(choice.probes)} probes), "
+            f"check {choice.check_seconds * 1e3:.0f} ms")
+    return records
