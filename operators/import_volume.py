@@ -1,5 +1,5 @@
-"""Importing volume files: the raw / NRRD / MetaImage / OpenVDB import operators, File > Import entries and
-drag-and-drop file handlers.
+"""Importing volume files: the raw / NRRD / MetaImage / OpenVDB / NIfTI / DICOM / TIFF import operators, File >
+Import entries and drag-and-drop file handlers.
 
 The operators are thin: they turn their properties into the keyword arguments of
 ``addon.blender.importer.import_volume_report`` and its errors into ``self.report({'ERROR'}, ...)`` +
@@ -280,6 +280,76 @@ class VOLRAY_OT_import_vdb(bpy.types.Operator, _ImportVolumeBase):
         self._draw_common(layout)
 
 
+_SCAN_GLOBS = {"nifti": "*.nii;*.nii.gz;*.hdr", "dicom": "*.dcm;*", "tiff": "*.tif;*.tiff"}
+_series_items_kept: dict = {}  # Blender keeps only the strings of enum items Python holds on to
+
+
+def _series_items(self, context):
+    """The DICOM series of the chosen file's folder (UID, description, size), after 'the file's / the largest'."""
+    from ..addon.io import dicom, formats
+
+    auto = ("AUTO", "Automatic", "The chosen file's series; for a folder, the largest (the import says which)")
+    path = Path(bpy.path.abspath(self.filepath or ""))
+    try:
+        if formats.volume_format(path) != "dicom":
+            return [auto]
+        folder = path if path.is_dir() else path.parent
+        key = (str(folder), folder.stat().st_mtime_ns)
+        if key not in _series_items_kept:
+            _series_items_kept.clear()
+            _series_items_kept[key] = [auto] + [(s.uid, s.label, s.uid) for s in dicom.list_series(folder)]
+        return _series_items_kept[key]
+    except (OSError, ValueError):
+        return [auto]
+
+
+class VOLRAY_OT_import_scan(bpy.types.Operator, _ImportVolumeBase):
+    """Import a NIfTI (.nii, .nii.gz), DICOM series (a .dcm file or the series' folder) or TIFF stack (.tif, OME-TIFF,
+    ImageJ, a folder of numbered 2D TIFFs) as a VolRay box placed by the file's own geometry"""
+
+    bl_idname = "volray.import_scan"
+    bl_label = "Import NIfTI / DICOM / TIFF (VolRay)"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filter_glob: StringProperty(default="*.nii;*.nii.gz;*.hdr;*.dcm;*.tif;*.tiff", options={"HIDDEN"})
+    series: EnumProperty(name="Series", description="DICOM: the series to read (SeriesInstanceUID, description, "
+                                                    "number of files)", items=_series_items)
+    time_index: IntProperty(name="Time Point", description="NIfTI / TIFF: which time point of a 4D file "
+                                                           "(0 = the first)", default=0, min=0)
+
+    def _paths(self):
+        from ..addon.io import formats
+
+        paths, folders = [], set()
+        for path in super()._paths():
+            path = path or self.directory  # no file chosen in a folder: the folder (a DICOM series, TIFF slices)
+            if formats.member_is_slice(path):
+                if str(Path(path).parent) in folders:
+                    continue  # several slices of one folder selected: one volume
+                folders.add(str(Path(path).parent))
+            paths.append(path)
+        return paths
+
+    def _read_kwargs(self, path: str) -> dict:
+        from ..addon.io import formats
+
+        try:
+            kind = formats.volume_format(bpy.path.abspath(path))
+        except ValueError:
+            return {}  # the import reports why
+        if kind == "dicom":
+            return {"series": None if self.series == "AUTO" else self.series}
+        return {"time_index": self.time_index} if kind in formats.TIME_FORMATS else {}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        layout.prop(self, "series")
+        layout.prop(self, "time_index")
+        self._draw_common(layout)
+
+
 class VOLRAY_OT_import_volume(bpy.types.Operator, _ImportVolumeBase):
     """Import any volume file VolRay reads, with every setting from the file (a raw file's layout from its name)"""
 
@@ -287,7 +357,8 @@ class VOLRAY_OT_import_volume(bpy.types.Operator, _ImportVolumeBase):
     bl_label = "Import Volume (VolRay)"
     bl_options = {"REGISTER", "UNDO"}
 
-    filter_glob: StringProperty(default="*.nhdr;*.nrrd;*.mhd;*.mha;*.raw;*.raw.gz;*.vdb", options={"HIDDEN"})
+    filter_glob: StringProperty(default="*.nhdr;*.nrrd;*.mhd;*.mha;*.raw;*.raw.gz;*.vdb;*.nii;*.nii.gz;*.dcm;*.tif;"
+                                        "*.tiff", options={"HIDDEN"})
 
     def _read_kwargs(self, path: str) -> dict:
         return {}
@@ -300,7 +371,7 @@ class VOLRAY_FH_raw(bpy.types.FileHandler):
     bl_idname = "VOLRAY_FH_raw"
     bl_label = "VolRay volume (raw, NRRD, MetaImage)"
     bl_import_operator = "volray.import_raw"
-    bl_file_extensions = ".raw;.nhdr;.nrrd;.mhd;.mha"
+    bl_file_extensions = ".raw;.raw.gz;.nhdr;.nrrd;.mhd;.mha"
 
     @classmethod
     def poll_drop(cls, context):
@@ -318,12 +389,30 @@ class VOLRAY_FH_vdb(bpy.types.FileHandler):
         return context.area is not None and context.area.type == "VIEW_3D"
 
 
+class VOLRAY_FH_scan(bpy.types.FileHandler):
+    bl_idname = "VOLRAY_FH_scan"
+    bl_label = "VolRay NIfTI, DICOM, TIFF"
+    bl_import_operator = "volray.import_scan"
+    bl_file_extensions = ".nii;.nii.gz;.hdr;.dcm;.tif;.tiff;.ome.tif;.ome.tiff"
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == "VIEW_3D"
+
+
+_SCAN_MENU = (("nifti", "VolRay NIfTI (.nii, .nii.gz)"), ("dicom", "VolRay DICOM Series (.dcm, folder)"),
+              ("tiff", "VolRay TIFF Stack (.tif, OME-TIFF)"))
+
+
 def _menu_import(self, context):
     self.layout.operator(VOLRAY_OT_import_raw.bl_idname, text="VolRay Volume (.raw, .nhdr, .mhd)")
     self.layout.operator(VOLRAY_OT_import_vdb.bl_idname, text="VolRay OpenVDB (.vdb)")
+    for kind, text in _SCAN_MENU:
+        self.layout.operator(VOLRAY_OT_import_scan.bl_idname, text=text).filter_glob = _SCAN_GLOBS[kind]
 
 
-_CLASSES = (VOLRAY_OT_import_raw, VOLRAY_OT_import_vdb, VOLRAY_OT_import_volume, VOLRAY_FH_raw, VOLRAY_FH_vdb)
+_CLASSES = (VOLRAY_OT_import_raw, VOLRAY_OT_import_vdb, VOLRAY_OT_import_scan, VOLRAY_OT_import_volume,
+            VOLRAY_FH_raw, VOLRAY_FH_vdb, VOLRAY_FH_scan)
 
 
 def register():

@@ -12,6 +12,9 @@ The File > Import operators (``operators/import_volume.py``) call these; so can 
     seg = import_volume("/data/seg.nhdr", nonfinite="min")
     smoke = import_volume("/sim/cache/data/fluid_data_0001.vdb", sequence=True)   # follows the scene frame
     surf = import_volume("/data/bunny_ls.vdb", grid="ls_bunny")   # a level set: drawn as its zero isosurface
+    brain = import_volume("/data/t1.nii.gz")                                # placed by its sform / qform (RAS+)
+    ct2 = import_volume("/data/dicom/", series="1.2.840.113619.2.55.3")      # one series of a DICOM folder
+    cells = import_volume("/data/cells.ome.tif", time_index=3)              # a time point of a TIFF hyperstack
 
 Everything that can fail (missing file, bad layout, unknown grid, empty grid, corrupt VDB, over the memory
 budget) fails while reading, before any data-block exists, with a :class:`~addon.readers.errors.VolumeReadError`
@@ -26,7 +29,7 @@ from pathlib import Path
 
 import bpy
 
-from ..io import formats, raw, sequence_frames, vdb
+from ..io import dicom, formats, raw, sequence_frames, vdb
 from ..io.errors import VolumeReadError
 from . import objects, session
 
@@ -83,12 +86,15 @@ def _raw_layout(path: Path, raw_options) -> dict:
 
 
 def read_options_for(read_path, *, raw_options=None, grid=None, nonfinite="zero",
-                     memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False) -> tuple[dict, dict]:
+                     memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False, series=None,
+                     time_index=0) -> tuple[dict, dict]:
     """The ``read_volume`` keyword arguments an object stores for a file, and the settings its data implies.
 
     Raw files get their full layout (so a sequence's other frames do not depend on their names); VDB files get
     the chosen grid's name, and a level set is read negated and drawn as the isosurface at 0 (``settings``
-    ``{'mode': 'iso', 'isovalue': 0.0}``).
+    ``{'mode': 'iso', 'isovalue': 0.0}``). A DICOM read keeps the series' UID (the folder's largest when none is
+    given), so the object reloads the same series whatever is added to the folder; NIfTI and TIFF keep a
+    ``time_index`` other than 0.
     """
     read_path = Path(read_path)
     kind = formats.volume_format(read_path)
@@ -110,6 +116,11 @@ def read_options_for(read_path, *, raw_options=None, grid=None, nonfinite="zero"
             settings.update(mode="iso", isovalue=0.0)
     elif grid:
         raise VolumeReadError(f"{read_path.name}: only .vdb files have grids; leave the grid name empty")
+    if kind == "dicom":
+        # A folder's default series is chosen now (the largest), so a reload reads it whatever is added later.
+        options["series"] = series or (dicom.list_series(read_path)[0].uid if read_path.is_dir() else "")
+    if int(time_index):
+        options["time_index"] = int(time_index)  # read_volume refuses it for formats without time points
     return options, settings
 
 
@@ -118,7 +129,7 @@ def _object_name(path: Path, seq) -> str:
         base = seq.prefix.rstrip("_-. ") or Path(seq.suffix).stem
     else:
         base = path.name
-        while Path(base).suffix.lower() in {".raw", ".gz", ".nhdr", ".nrrd", ".mhd", ".mha", ".vdb"}:
+        while Path(base).suffix.lower() in {*formats.SUPPORTED_SUFFIXES, ".ome"}:
             base = base[: -len(Path(base).suffix)]
     return base or "Volume"
 
@@ -155,6 +166,8 @@ def _messages(name: str, volume, plan=None) -> list:
     factor = int(meta.get("downsample", 1) or 1)
     if factor > 1:
         out.append(("WARNING", f"VolRay: {name}: downsampled {factor}x per axis to fit the memory budget"))
+    for note in meta.get("notes", ()):
+        out.append(("INFO", f"VolRay: {name}: {note}"))
     if meta.get("level_set"):
         out.append(("INFO", f"VolRay: {name}: grid {meta.get('grid')!r} is a level set; drawn as its zero "
                             "isosurface (Isosurface mode, values negated so inside is positive)"))
@@ -164,7 +177,7 @@ def _messages(name: str, volume, plan=None) -> list:
 def import_volume_report(path, collection=None, *, name=None, raw_options=None, grid=None, nonfinite="zero",
                          memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False, sequence=False,
                          frame_offset=0, frame_mode="extend", relative_path=False, tf_json="",
-                         frame=None) -> ImportResult:
+                         frame=None, series=None, time_index=0) -> ImportResult:
     """:func:`import_volume`, returning the object with the messages the import produced (for operators)."""
     given = str(path)
     abs_path = bpy.path.abspath(given)
@@ -174,11 +187,12 @@ def import_volume_report(path, collection=None, *, name=None, raw_options=None, 
         seq = sequence_frames.sequence_of(abs_path)
         read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), frame_offset, frame_mode)
     options, settings = read_options_for(read_path, raw_options=raw_options, grid=grid, nonfinite=nonfinite,
-                                         memory_budget_bytes=memory_budget_bytes, downsample=downsample)
+                                         memory_budget_bytes=memory_budget_bytes, downsample=downsample,
+                                         series=series, time_index=time_index)
     key, volume = session.current().resources.data_cache.get(read_path, options)  # every read error is here
     if sequence:
         settings.update(use_sequence=True, frame_offset=int(frame_offset), frame_mode=str(frame_mode).lower())
-    name = name or _object_name(Path(abs_path), seq)
+    name = name or volume.metadata.get("series_description") or _object_name(Path(abs_path), seq)
     collection = collection or bpy.context.collection or bpy.context.scene.collection
     stored = _stored(abs_path, relative_path)
     if formats.volume_format(read_path) == "vdb":
@@ -195,7 +209,9 @@ def import_volume_report(path, collection=None, *, name=None, raw_options=None, 
 
 
 def import_volume(path, collection=None, **read_options):
-    """Import a raw, NRRD (``.nhdr``/``.nrrd``), MetaImage (``.mhd``/``.mha``) or OpenVDB file as a VolRay object.
+    """Import a raw, NRRD (``.nhdr``/``.nrrd``), MetaImage (``.mhd``/``.mha``), OpenVDB, NIfTI (``.nii``,
+    ``.nii.gz``), DICOM (a series' folder or one of its files) or TIFF (``.tif``, OME, ImageJ, a folder of numbered
+    2D TIFFs) file as a VolRay object.
 
     Parameters
     ----------
@@ -211,7 +227,8 @@ def import_volume(path, collection=None, **read_options):
         ``memory_budget_bytes`` and ``downsample`` (VDB), ``sequence``, ``frame_offset`` (file frame = scene
         frame + offset), ``frame_mode`` (``'extend'``, ``'repeat'``, ``'ping_pong'``, ``'error'``),
         ``relative_path`` (store a ``//`` path; the .blend must be saved), ``tf_json``, ``name``, ``frame``
-        (the frame read now; default the scene's).
+        (the frame read now; default the scene's), ``series`` (DICOM SeriesInstanceUID; default the file's
+        series, or the folder's largest), ``time_index`` (NIfTI / TIFF time point; default 0).
 
     Returns
     -------

@@ -4,6 +4,9 @@
 * ``.nhdr``, ``.nrrd``: :func:`addon.readers.nrrd.read_nhdr`
 * ``.mhd``, ``.mha``: :func:`addon.readers.metaimage.read_mhd`
 * ``.vdb``: :func:`addon.readers.vdb.read_vdb`
+* ``.nii``, ``.nii.gz``, ``.hdr``: :func:`addon.io.nifti.read_nifti` (nibabel)
+* ``.dcm``, a file with the DICOM marker, or a folder of DICOM files: :func:`addon.io.dicom.read_dicom` (pydicom)
+* ``.tif``, ``.tiff`` (OME, ImageJ), or a folder of numbered 2D TIFFs: :func:`addon.io.tiff.read_tiff` (tifffile)
 
 Non-finite voxels would poison the renderer (a NaN in a trilinear fetch spreads to the whole ray), so
 :func:`read_volume` counts them and replaces them according to ``nonfinite``; the count is returned in
@@ -16,42 +19,62 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metaimage, nrrd, raw, vdb
+from . import dicom, metaimage, nifti, nrrd, raw, tiff, vdb
 from .errors import VolumeReadError
 from .loaded import LoadedVolume
 
-__all__ = ["NONFINITE_FILLS", "SUPPORTED_SUFFIXES", "read_volume", "sanitize", "volume_format"]
+__all__ = ["NONFINITE_FILLS", "SUPPORTED_SUFFIXES", "TIME_FORMATS", "member_is_slice", "read_volume", "sanitize",
+           "volume_format"]
 
-SUPPORTED_SUFFIXES = (".raw", ".raw.gz", ".gz", ".nhdr", ".nrrd", ".mhd", ".mha", ".vdb")
+SUPPORTED_SUFFIXES = (".raw", ".raw.gz", ".gz", ".nhdr", ".nrrd", ".mhd", ".mha", ".vdb", ".nii", ".nii.gz", ".hdr",
+                      ".dcm", ".tif", ".tiff")
 NONFINITE_FILLS = ("zero", "min", "none")
 _FORMATS = {".raw": "raw", ".gz": "raw", ".nhdr": "nrrd", ".nrrd": "nrrd", ".mhd": "metaimage",
-            ".mha": "metaimage", ".vdb": "vdb"}  # fmt: skip
+            ".mha": "metaimage", ".vdb": "vdb", ".nii": "nifti", ".hdr": "nifti", ".dcm": "dicom", ".tif": "tiff",
+            ".tiff": "tiff"}  # fmt: skip
+# Names whose last suffix alone would pick another reader (".gz" is raw).
+_COMPOUND = {".nii.gz": "nifti"}
+#: Formats whose files may hold time points (read option ``time_index``).
+TIME_FORMATS = ("nifti", "tiff")
 # Non-finite values are looked for one z-slab at a time, so the masks stay small for any volume.
 _SLAB_VOXELS = 4 * 1024 * 1024
 
 
 def volume_format(path) -> str:
-    """The reader a file name selects: ``'raw'``, ``'nrrd'``, ``'metaimage'`` or ``'vdb'``.
+    """The reader a file name (or folder) selects: ``'raw'``, ``'nrrd'``, ``'metaimage'``, ``'vdb'``, ``'nifti'``,
+    ``'dicom'`` or ``'tiff'``. A folder is TIFF when it holds TIFF files, else DICOM; a file without a known
+    suffix is DICOM when it has the DICOM marker.
 
     >>> volume_format("head.raw.gz"), volume_format("ct.NHDR"), volume_format("smoke_0001.vdb")
     ('raw', 'nrrd', 'vdb')
-    >>> volume_format("scan.nii.gz")
-    Traceback (most recent call last):
-    ...
-    volray.addon.io.errors.VolumeReadError: scan.nii.gz: NIfTI files are not supported; convert to .nrrd or .mhd ...
+    >>> volume_format("scan.nii.gz"), volume_format("CT001.dcm"), volume_format("cells.ome.tif")
+    ('nifti', 'dicom', 'tiff')
     """
     name = Path(str(path)).name.lower()
-    if name.endswith((".nii", ".nii.gz")):
-        raise VolumeReadError(
-            f"{Path(str(path)).name}: NIfTI files are not supported; convert to .nrrd or .mhd (3D Slicer, ITK-SNAP)"
-        )
+    compound = next((kind for ending, kind in _COMPOUND.items() if name.endswith(ending)), None)
+    if compound:
+        return compound
+    if Path(str(path)).is_dir():
+        return "tiff" if tiff.stack_names(path) else "dicom"
     suffix = Path(name).suffix
+    if suffix not in _FORMATS and dicom.is_dicom_file(path):
+        return "dicom"
     if suffix not in _FORMATS:
         raise VolumeReadError(
             f"{Path(str(path)).name}: unknown volume file type {suffix or '(no extension)'!r}; supported: "
             + ", ".join(SUPPORTED_SUFFIXES)
         )
     return _FORMATS[suffix]
+
+
+def member_is_slice(path) -> bool:
+    """Whether a numbered file is a slice of the volume its reader assembles (a DICOM file, a single 2D TIFF), not
+    one frame of a numbered sequence of volumes."""
+    try:
+        kind = volume_format(path)
+    except VolumeReadError:
+        return False
+    return kind == "dicom" or (kind == "tiff" and Path(str(path)).is_file() and tiff.is_single_image(path))
 
 
 def sanitize(array: np.ndarray, fill: str = "zero") -> tuple[np.ndarray, int]:
@@ -121,6 +144,8 @@ def read_volume(
     nonfinite: str = "zero",
     mmap: bool = True,
     negate: bool = False,
+    series: str | None = None,
+    time_index: int = 0,
 ) -> LoadedVolume:
     """Read any supported volume file.
 
@@ -140,6 +165,10 @@ def read_volume(
         Flip the sign of every value (``metadata['negated']``). VolRay's isosurface mode draws the first point
         whose value reaches the isovalue, so a level set (negative inside) is read negated to draw its zero
         crossing from outside. Refused for unsigned voxel types.
+    series : str, optional
+        DICOM only: the SeriesInstanceUID to read (default: the file's series, or the folder's largest).
+    time_index : int
+        NIfTI and TIFF only: the time point of a file with a time axis.
 
     Returns
     -------
@@ -157,6 +186,10 @@ def read_volume(
     """
     path = Path(path)
     kind = volume_format(path)
+    if series and kind != "dicom":
+        raise VolumeReadError(f"{path.name}: only DICOM series have a series UID; leave 'series' out")
+    if time_index and kind not in TIME_FORMATS:
+        raise VolumeReadError(f"{path.name}: only NIfTI and TIFF files have time points; leave 'time_index' out")
     if kind == "raw":
         if raw_options is None:
             raw_options = _options_from_name(path)
@@ -167,6 +200,12 @@ def read_volume(
         volume = nrrd.read_nhdr(path, mmap=mmap)
     elif kind == "metaimage":
         volume = metaimage.read_mhd(path, mmap=mmap)
+    elif kind == "nifti":
+        volume = nifti.read_nifti(path, time_index=time_index, mmap=mmap)
+    elif kind == "dicom":
+        volume = dicom.read_dicom(path, series=series)
+    elif kind == "tiff":
+        volume = tiff.read_tiff(path, time_index=time_index)
     else:
         volume = vdb.read_vdb(path, grid=grid, memory_budget_bytes=memory_budget_bytes, downsample=downsample)
     volume.array, count = sanitize(volume.array, nonfinite)

@@ -25,12 +25,16 @@ class LoadedVolume(VolumeData):
         Keys a reader may set:
 
         ``format``
-            ``'raw'``, ``'nrrd'``, ``'metaimage'`` or ``'vdb'``.
+            ``'raw'``, ``'nrrd'``, ``'metaimage'``, ``'vdb'``, ``'nifti'``, ``'dicom'`` or ``'tiff'``.
+        ``notes``
+            Sentences the import shows as information: what was chosen for the user (the first channel, one time
+            point, the largest of several DICOM series) and how to choose otherwise.
         ``data_file``
             The file the voxels came from (a detached header's data file).
         ``space``
-            NRRD ``space`` / MetaImage ``AnatomicalOrientation`` as written in the file; object coordinates are
-            the file's own space coordinates, never flipped (LPS stays LPS).
+            NRRD ``space`` / MetaImage ``AnatomicalOrientation`` as written in the file, ``'right-anterior-superior'``
+            for NIfTI, ``'left-posterior-superior'`` for DICOM; object coordinates are the file's own space
+            coordinates, never flipped (LPS stays LPS).
         ``grid``, ``grid_class``, ``background``
             VDB grid name, class (``'fog volume'``, ``'level set'``, ``'unknown'``, ...) and background value,
             the value of every voxel outside the active bounding box.

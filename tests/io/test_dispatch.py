@@ -25,13 +25,14 @@ def test_package_exports_resolve():
 @pytest.mark.parametrize(
     "name, kind",
     [("a.raw", "raw"), ("a.RAW.GZ", "raw"), ("a.gz", "raw"), ("a.nhdr", "nrrd"), ("a.nrrd", "nrrd"),
-     ("a.mhd", "metaimage"), ("a.mha", "metaimage"), ("/x/y.vdb", "vdb")],
+     ("a.mhd", "metaimage"), ("a.mha", "metaimage"), ("/x/y.vdb", "vdb"), ("a.nii", "nifti"), ("a.NII.GZ", "nifti"),
+     ("a.hdr", "nifti"), ("a.dcm", "dicom"), ("a.tif", "tiff"), ("a.ome.tiff", "tiff")],
 )  # fmt: skip
 def test_volume_format(name, kind):
     assert formats.volume_format(name) == kind
 
 
-@pytest.mark.parametrize("name", ["a.tif", "a", "a.nii", "a.nii.gz", "a.dcm"])
+@pytest.mark.parametrize("name", ["a", "a.png", "a.czi", "a.nii.bz2"])
 def test_unknown_formats_are_refused_with_the_list(name):
     with pytest.raises(VolumeReadError, match="not supported|unknown volume file type"):
         formats.volume_format(name)
