@@ -14,12 +14,22 @@ def _modules():
     in reverse.
     """
     from .addon.batch import command
-    from .addon.blender import engine, panels, properties, session, sidebar, tf_tree, viewport
-    from .operators import clip_objects, import_volume, render_helpers, tf_files
+    from .addon.blender import (
+        engine,
+        panels,
+        preferences,
+        properties,
+        scene_changes,
+        session,
+        sidebar,
+        tf_tree,
+        viewport,
+    )
+    from .operators import clip_objects, import_volume, mixture, render_helpers, tf_files
     from .operators import tf_tree as tf_tree_ops
 
-    return (session, properties, tf_tree, engine, viewport, import_volume, render_helpers, tf_tree_ops, tf_files,
-            clip_objects, panels, sidebar, command)
+    return (session, preferences, properties, tf_tree, scene_changes, engine, viewport, import_volume, render_helpers,
+            tf_tree_ops, tf_files, clip_objects, mixture, panels, sidebar, command)
 
 
 def register():

@@ -14,8 +14,9 @@ from pathlib import Path
 
 from ..addon.core.choices import EVALUATED_MODES, RENDER_MODES
 
-__all__ = ["MODES", "MODE_FEATURES", "CELL_MODES", "shader_key", "fragment_source", "link_fragment", "create_info",
-           "get_shader", "free_shaders", "compiled_variants"]
+__all__ = ["MODES", "MODE_FEATURES", "CELL_MODES", "CHANNEL_FEATURES", "LABEL_FEATURES", "MIXTURE_FEATURES",
+           "shader_key", "fragment_source", "link_fragment", "create_info", "get_shader", "free_shaders",
+           "compiled_variants"]
 
 _DIR = Path(__file__).resolve().parent
 _LIBS = ("ray_lib.glsl", "classify_lib.glsl", "composite_lib.glsl", "shading_lib.glsl", "march_common.glsl")
@@ -25,8 +26,10 @@ _LOOP = "main_frag.glsl"  # the march loop over the mode's phases, and main()
 MODES = {mode.id: mode.march for mode in RENDER_MODES}
 MODES["fetch_only"] = "march_fetch.glsl"  # benchmark: the practical fetch limit, not a user mode
 #: Optional features per mode.
-#: scene_depth: rays end at opaque geometry (viewport overlay); clipping: clip planes and crop box (clip_lib.glsl).
-_ALL_MODES = frozenset({"scene_depth", "clipping"})
+#: scene_depth: rays end at opaque geometry (viewport overlay); clipping: clip planes and crop box (clip_lib.glsl);
+#: exact_filter: trilinear and LUT filtering written out in float32 (classify_lib.glsl), as on Blender 5.0, instead of
+#: the hardware filter, whose sub-texel weights have 8 bits (llvmpipe and most GPUs): about 2x the fetch cost.
+_ALL_MODES = frozenset({"scene_depth", "clipping", "exact_filter"})
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
 #: Modes that walk the cells of the trilinear field (cell_lib.glsl): exact by default, or "sampled"
 #: (the values at the samples only: core/choices.py EVALUATIONS).
@@ -36,9 +39,22 @@ for _mode in CELL_MODES:
 _MODE_LIBS = {mode: ("cell_lib.glsl",) for mode in CELL_MODES}
 MODE_FEATURES["composite"] = _ALL_MODES | {"preintegrated", "skipping", "shading", "gradient_opacity", "bricked",
                                           "proxy_start"}
+#: Multi-channel volumes (channels2 .. channels4: that many channels) and label maps (labels, label_smooth: the
+#: indicator boundary, labels_only: no scalar channel), all in mixture_lib.glsl and compiled in only for an object
+#: that has them. Composite mixes them per sample; MIP / MinIP take each channel's extremum (sampled evaluation).
+CHANNEL_FEATURES = ("channels2", "channels3", "channels4")
+LABEL_FEATURES = ("labels", "label_smooth", "labels_only")
+MIXTURE_FEATURES = frozenset(CHANNEL_FEATURES + LABEL_FEATURES)
+#: What a mixture cannot be combined with: one value per sample (pre-integration, skipping's occupancy, the
+#: gradient of shading and gradient opacity) or one texture split in bricks.
+_SCALAR_ONLY = frozenset({"preintegrated", "skipping", "shading", "gradient_opacity", "bricked", "proxy_start"})
+MODE_FEATURES["composite"] = MODE_FEATURES["composite"] | MIXTURE_FEATURES
+for _mode in ("mip", "minip"):
+    MODE_FEATURES[_mode] = MODE_FEATURES[_mode] | frozenset(CHANNEL_FEATURES)
 _FEATURE_LIBS = {"preintegrated": "preint_lib.glsl", "skipping": "skipping_lib.glsl",
                  "scene_depth": "scene_depth_lib.glsl", "gradient_opacity": "gradient_opacity_lib.glsl",
-                 "proxy_start": "proxy_lib.glsl", "clipping": "clip_lib.glsl"}
+                 "proxy_start": "proxy_lib.glsl", "clipping": "clip_lib.glsl",
+                 **{f: "mixture_lib.glsl" for f in MIXTURE_FEATURES}}
 
 _cache: dict = {}
 
@@ -62,7 +78,25 @@ def shader_key(mode: str, features=()) -> tuple:
     if unknown:
         raise ValueError(f"features {sorted(unknown)} are not available in mode {mode!r}; "
                          f"available: {', '.join(sorted(allowed)) or 'none'}")
+    _check_mixture(mode, set(features))
     return (mode, tuple(sorted(set(features))))
+
+
+def _check_mixture(mode: str, features: set) -> None:
+    """Channel and label features: one channel count, label options with labels, nothing scalar-only, and MIP /
+    MinIP of channels sampled (the exact cell walk follows one field)."""
+    mixture = features & MIXTURE_FEATURES
+    if not mixture:
+        return
+    if len(features & set(CHANNEL_FEATURES)) > 1:
+        raise ValueError(f"one channel count per program, got {sorted(features & set(CHANNEL_FEATURES))}")
+    if features & {"label_smooth", "labels_only"} and "labels" not in features:
+        raise ValueError("'label_smooth' and 'labels_only' need the 'labels' feature")
+    if features & _SCALAR_ONLY:
+        raise ValueError(f"features {sorted(features & _SCALAR_ONLY)} follow one scalar field and cannot be combined "
+                         f"with {sorted(mixture)}")
+    if mode in ("mip", "minip") and "sampled" not in features:
+        raise ValueError(f"{mode} of several channels needs the 'sampled' evaluation")
 
 
 def glsl_source(name: str) -> str:
@@ -75,7 +109,8 @@ def link_fragment(features, march_name: str, march_text: str, mode_libs=()) -> s
 
     Also links the benchmark-only modes of tools/bench, which are not in this folder.
     """
-    names = list(_LIBS) + list(mode_libs) + [_FEATURE_LIBS[f] for f in features if f in _FEATURE_LIBS]
+    names = list(_LIBS) + list(mode_libs) + list(dict.fromkeys(_FEATURE_LIBS[f] for f in features
+                                                             if f in _FEATURE_LIBS))
     parts = [(name, glsl_source(name)) for name in names] + [(march_name, march_text), (_LOOP, glsl_source(_LOOP))]
     return "\n".join(f"/* ---- {name} ---- */\n{text}" for name, text in parts)
 
@@ -96,7 +131,7 @@ def hardware_filtering() -> bool:
 def defines(key: tuple, manual_filter: bool = False) -> dict:
     mode, features = key
     out = {"VOLRAY_MODE_" + mode.upper(): "1"}
-    if manual_filter:
+    if manual_filter or "exact_filter" in features:
         out["VOLRAY_MANUAL_FILTER"] = "1"
     out.update({"VOLRAY_" + f.upper(): "1" for f in features})
     return out
@@ -123,6 +158,7 @@ def create_info(key: tuple, fragment: str = None, extra_defines=None):
         info.sampler(5, "FLOAT_1D", "gradient_tx")
     if "proxy_start" in features:
         info.sampler(6, "FLOAT_2D", "proxy_tx")
+    _mixture_samplers(info, features)
     info.vertex_in(0, "VEC2", "pos")
     info.fragment_out(0, "VEC4", "out_color")
     info.fragment_out(1, "VEC4", "out_aux")
@@ -133,65 +169,73 @@ def create_info(key: tuple, fragment: str = None, extra_defines=None):
     return info
 
 
-def get_proxy_shader():
-    """The object-order skipping pass: proxy faces in, nearest face's world position out."""
+def _mixture_samplers(info, features) -> None:
+    """Channels 1 .. 3 and their LUTs (slots 7 .. 12), the label volume and its table (13, 14)."""
+    extra = next((int(f[-1]) - 1 for f in features if f in CHANNEL_FEATURES), 0)
+    for k in range(1, extra + 1):
+        info.sampler(6 + k, "FLOAT_3D", f"channel{k}_tx")
+        info.sampler(9 + k, "FLOAT_1D", f"channel_lut{k}_tx")
+    if "labels" in features:
+        info.sampler(13, "FLOAT_3D", "label_tx")
+        info.sampler(14, "FLOAT_2D", "label_table_tx")
+
+
+def _helper_program(name: str, build_info):
+    """A program of the passes around the ray caster, compiled once and cached until ``free_shaders()``."""
     import gpu
 
-    shader = _cache.get("proxy")
+    shader = _cache.get(name)
     if shader is None:
-        iface = gpu.types.GPUStageInterfaceInfo("volray_proxy_iface")
-        iface.smooth("VEC3", "world_pos")
-        info = gpu.types.GPUShaderCreateInfo()
-        info.push_constant("MAT4", "view_projection")
-        info.vertex_in(0, "VEC3", "pos")
-        info.vertex_out(iface)
-        info.fragment_out(0, "VEC4", "out_hit")
-        info.vertex_source(glsl_source("proxy_vert.glsl"))
-        info.fragment_source(glsl_source("proxy_frag.glsl"))
-        shader = gpu.shader.create_from_info(info)
-        _cache["proxy"] = shader
+        shader = gpu.shader.create_from_info(build_info(gpu))
+        _cache[name] = shader
     return shader
+
+
+def _world_pass_info(gpu, name: str, varying: str, inputs, push_constants, output: str, vertex: str, fragment: str):
+    """Create-info of a rasterised world-space pass: vertex inputs, one smooth varying, one colour output."""
+    iface = gpu.types.GPUStageInterfaceInfo(name)
+    iface.smooth("VEC3", varying)
+    info = gpu.types.GPUShaderCreateInfo()
+    for kind, constant in push_constants:
+        info.push_constant(kind, constant)
+    for slot, (kind, attribute) in enumerate(inputs):
+        info.vertex_in(slot, kind, attribute)
+    info.vertex_out(iface)
+    info.fragment_out(0, "VEC4", output)
+    info.vertex_source(glsl_source(vertex))
+    info.fragment_source(glsl_source(fragment))
+    return info
+
+
+def get_proxy_shader():
+    """The object-order skipping pass: proxy faces in, nearest face's world position out."""
+    return _helper_program("proxy", lambda gpu: _world_pass_info(
+        gpu, "volray_proxy_iface", "world_pos", [("VEC3", "pos")], [("MAT4", "view_projection")], "out_hit",
+        "proxy_vert.glsl", "proxy_frag.glsl"))
 
 
 def get_mesh_shader():
-    """Opaque meshes: world-space triangles and normals in, studio-lit base colour out (mesh_*.glsl)."""
-    import gpu
-
-    shader = _cache.get("mesh")
-    if shader is None:
-        iface = gpu.types.GPUStageInterfaceInfo("volray_mesh_iface")
-        iface.smooth("VEC3", "world_normal")
-        info = gpu.types.GPUShaderCreateInfo()
-        info.push_constant("MAT4", "view_projection")
-        info.push_constant("VEC4", "base_color")
-        info.push_constant("VEC4", "view_dir")  # world direction towards the camera (headlight)
-        info.push_constant("VEC4", "shading")  # y: ambient share
-        info.vertex_in(0, "VEC3", "pos")
-        info.vertex_in(1, "VEC3", "normal")
-        info.vertex_out(iface)
-        info.fragment_out(0, "VEC4", "out_color")
-        info.vertex_source(glsl_source("mesh_vert.glsl"))
-        info.fragment_source(glsl_source("mesh_frag.glsl"))
-        shader = gpu.shader.create_from_info(info)
-        _cache["mesh"] = shader
-    return shader
+    """Opaque meshes: world-space triangles and normals in, studio-lit base colour out (mesh_*.glsl). Push
+    constants: ``view_dir`` the world direction towards the camera (the headlight), ``shading.y`` the ambient."""
+    return _helper_program("mesh", lambda gpu: _world_pass_info(
+        gpu, "volray_mesh_iface", "world_normal", [("VEC3", "pos"), ("VEC3", "normal")],
+        [("MAT4", "view_projection"), ("VEC4", "base_color"), ("VEC4", "view_dir"), ("VEC4", "shading")],
+        "out_color", "mesh_vert.glsl", "mesh_frag.glsl"))
 
 
 def get_blit_shader():
-    """A full-screen copy of a colour texture (GPU compositing of several volumes)."""
-    import gpu
+    """A full-screen copy of a colour texture (GPU compositing of several volumes, volumes over meshes)."""
 
-    shader = _cache.get("blit")
-    if shader is None:
+    def build(gpu):
         info = gpu.types.GPUShaderCreateInfo()
         info.sampler(0, "FLOAT_2D", "frame_tx")
         info.vertex_in(0, "VEC2", "pos")
         info.fragment_out(0, "VEC4", "out_color")
         info.vertex_source(glsl_source("fullscreen_vert.glsl"))
         info.fragment_source(glsl_source("blit_frag.glsl"))
-        shader = gpu.shader.create_from_info(info)
-        _cache["blit"] = shader
-    return shader
+        return info
+
+    return _helper_program("blit", build)
 
 
 def get_shader(mode: str, features=()):

@@ -7,7 +7,8 @@
  * march_end: the last fold of the two-level sums (composite_lib.glsl) into m.acc.
  * Variants: VOLRAY_PREINTEGRATED (each segment from its front, midpoint and back values over the
  * full LUT: preint_lib.glsl), VOLRAY_SKIPPING (with
- * VOLRAY_PROXY_START), VOLRAY_SHADING, VOLRAY_GRADIENT_OPACITY, VOLRAY_BRICKED. */
+ * VOLRAY_PROXY_START), VOLRAY_SHADING, VOLRAY_GRADIENT_OPACITY, VOLRAY_BRICKED, VOLRAY_MIXTURE (channels and labels:
+ * mixture_lib.glsl, plain sampling only). */
 
 struct MarchState {
   float value_front;    /* the segment's front value, kept only when pre-integrating */
@@ -105,6 +106,10 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
   float optical_depth = chat_tau.a;
   vec3 chat = chat_tau.rgb;
   state.value_front = value_back;
+#elif defined(VOLRAY_MIXTURE)
+  vec4 tf = classify_mixture(ray_point(ray, t_mid)); /* channels and labels mixed: mixture_lib.glsl */
+  float optical_depth = tf.a * len;
+  vec3 chat = tf.rgb;
 #else
   vec4 tf = classify(sample_volume(ray_point(ray, t_mid)));
   float optical_depth = tf.a * len;

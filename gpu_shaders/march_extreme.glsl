@@ -7,11 +7,16 @@
  * sets how the walk is chunked); a cell whose corners cannot beat the best value so far is skipped.
  * VOLRAY_SAMPLED: the value at each segment's back only (every boundary and both ends are sampled); misses
  * the peaks between samples, cheaper per segment.
- * Both never stop early. march_end: rgb = Chat(value), alpha 1, depth = where the value was found. */
+ * Both never stop early. march_end: rgb = Chat(value), alpha 1, depth = where the value was found.
+ * VOLRAY_MIXTURE (channels, with VOLRAY_SAMPLED only): each channel's extremum on its own (state.best_channels),
+ * the colours added (mixture_lib.glsl additive_colour); depth = the ray's entry. */
 
 struct MarchState {
   float best;
   float best_t;
+#ifdef VOLRAY_MIXTURE
+  vec4 best_channels;
+#endif
 #ifndef VOLRAY_SAMPLED
   CellWalk walk;
 #endif
@@ -64,6 +69,9 @@ void extreme_cell(inout MarchState state, float t_end)
 bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
   state.best_t = seg.front;
+#ifdef VOLRAY_MIXTURE
+  state.best_channels = channel_values(ray_point(ray, seg.front));
+#endif
 #ifdef VOLRAY_SAMPLED
   state.best = sample_volume(ray_point(ray, seg.front));
 #else
@@ -76,7 +84,14 @@ bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m
 
 int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout March m)
 {
-#ifdef VOLRAY_SAMPLED
+#if defined(VOLRAY_MIXTURE)
+  vec4 v = channel_values(ray_point(ray, seg.back));
+#  ifdef VOLRAY_MODE_MIP
+  state.best_channels = max(state.best_channels, v);
+#  else
+  state.best_channels = min(state.best_channels, v);
+#  endif
+#elif defined(VOLRAY_SAMPLED)
   extreme_consider(state, sample_volume(ray_point(ray, seg.back)), seg.back);
 #else
   /* Every cell that starts before the segment's back, each taken whole when the walk enters it. */
@@ -93,6 +108,10 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
 
 void march_end(Ray ray, Segment seg, MarchState state, inout March m)
 {
+#ifdef VOLRAY_MIXTURE
+  m.acc = vec4(additive_colour(state.best_channels), 1.0);
+#else
   m.acc = vec4(classify(state.best).rgb, 1.0);
+#endif
   m.depth = state.best_t;
 }

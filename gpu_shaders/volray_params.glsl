@@ -28,4 +28,7 @@ struct VolrayParams {
   vec4 brick_hi;
   vec4 clip_planes[8]; /* clipping: texture-space planes (clip_lib.glsl); 8 = core.clipping.MAX_CLIP_PLANES */
   mat4 clip_box;    /* clipping: texture space -> the crop box's unit cube */
+  vec4 channel_maps[4]; /* channels (mixture_lib.glsl): [k] = channel k's window lo, 1 / width (its stored units),
+                         * LUT size; [0] unused (channel 0 uses lut_map) */
+  vec4 label_map;   /* labels: x, y: table row = stored * x + y (label - table lo), z: table rows */
 };

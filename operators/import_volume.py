@@ -32,6 +32,13 @@ _BYTE_ORDER_ITEMS = (("AUTO", "From File Name",
 _HEADER_SUFFIXES = (".nhdr", ".nrrd", ".mhd", ".mha")
 
 
+def _channel_files(op) -> list:
+    """The other selected files, as channels of the first (the Files as Channels option)."""
+    if not (getattr(op, "files_as_channels", False) and op.files and op.directory):
+        return []
+    return [str(Path(op.directory) / f.name) for f in op.files if f.name][1:]
+
+
 def report_all(op, messages):
     """Show an import's messages (``[(level, text)]``) as the operator's reports."""
     for level, text in messages:
@@ -64,8 +71,9 @@ class _ImportVolumeBase(ImportHelper):
     )
     use_sequence: BoolProperty(
         name="Sequence",
-        description="Treat the file as one frame of a numbered sequence (name_0001 ...): the file drawn follows "
-                    "the scene frame, and only that file is read",
+        description="Treat the file as one frame of a numbered sequence (name_0001 ...), or a 4D NIfTI / TIFF's "
+                    "time points as the frames (time point k at frame k + 1): what is drawn follows the scene "
+                    "frame, and only that file or time point is read",
         default=False,
     )
     frame_offset: frame_offset_property()
@@ -75,6 +83,12 @@ class _ImportVolumeBase(ImportHelper):
         description="Store the file's path relative to the .blend (only when the .blend is saved)",
         default=True,
     )
+    files_as_channels: BoolProperty(
+        name="Files as Channels",
+        description="Several files selected: one object whose channels they are (same shape, at most 4 in all), "
+                    "instead of one object per file",
+        default=False,
+    )
 
     def invoke(self, context, event):
         # Drag and drop (FileHandler) sets the path: ask for the options in a popup instead of the browser.
@@ -82,34 +96,66 @@ class _ImportVolumeBase(ImportHelper):
 
     def _paths(self):
         if self.files and self.directory and len(self.files) > 1:
-            return [str(Path(self.directory) / f.name) for f in self.files if f.name]
+            paths = [str(Path(self.directory) / f.name) for f in self.files if f.name]
+            return paths[:1] if getattr(self, "files_as_channels", False) else paths
         return [self.filepath]
 
     def _read_kwargs(self, path: str) -> dict:
         raise NotImplementedError
 
-    def execute(self, context):
-        from ..addon.blender.importer import import_volume_report
+    def _import_kwargs(self, path: str) -> dict:
+        return dict(nonfinite=self.nonfinite, sequence=self.use_sequence, frame_offset=self.frame_offset,
+                    frame_mode=self.frame_mode, relative_path=self.use_relative_path,
+                    channel_files=_channel_files(self), **self._read_kwargs(path))
 
-        made, messages = [], []
-        for path in self._paths():
-            if not path:
-                self.report({"ERROR"}, "VolRay import: no file given; choose a volume file")
-                return {"CANCELLED"}
-            try:
-                result = import_volume_report(
-                    path, context.collection, nonfinite=self.nonfinite, sequence=self.use_sequence,
-                    frame_offset=self.frame_offset, frame_mode=self.frame_mode,
-                    relative_path=self.use_relative_path, **self._read_kwargs(path))
-            except (OSError, ValueError) as exc:  # VolumeReadError is a ValueError
-                for obj in made:  # several files: all or none
-                    _remove_object(obj)
-                self.report({"ERROR"}, f"VolRay import failed: {exc}")
-                return {"CANCELLED"}
-            made.append(result.object)
-            messages += result.messages
-        report_all(self, messages)
-        _select_only(context, made)
+    def execute(self, context):
+        from ..addon.blender.import_job import ImportJob
+
+        paths = self._paths()
+        if not all(paths):
+            self.report({"ERROR"}, "VolRay import: no file given; choose a volume file")
+            return {"CANCELLED"}
+        job = ImportJob(paths, context.collection, self._import_kwargs)
+        if bpy.app.background or context.window is None:  # no event loop: run to the end
+            return self._step(context, job, float("inf"))
+        self._job = job
+        self._timer = context.window_manager.event_timer_add(0.05, window=context.window)
+        context.window_manager.progress_begin(0.0, 1.0)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        """Prepare between timer events (progress bar and status text); Esc stops, leaving the scene as it was."""
+        if event.type == "ESC":
+            self._job.cancel()
+            self._end_modal(context)
+            self.report({"WARNING"}, "VolRay import cancelled: nothing was imported")
+            return {"CANCELLED"}
+        if event.type != "TIMER" or event.time_delta < 0:
+            return {"RUNNING_MODAL"}  # the import holds the input until it ends (nothing can change under it)
+        outcome = self._step(context, self._job, 0.1)
+        if outcome == {"RUNNING_MODAL"}:
+            context.window_manager.progress_update(self._job.fraction)
+            context.workspace.status_text_set(self._job.text)
+        else:
+            self._end_modal(context)
+        return outcome
+
+    def _end_modal(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        context.window_manager.progress_end()
+        context.workspace.status_text_set(None)
+
+    def _step(self, context, job, seconds):
+        try:
+            finished = job.step(seconds)
+        except (OSError, ValueError) as exc:  # VolumeReadError is a ValueError; the job removed what it made
+            self.report({"ERROR"}, f"VolRay import failed: {exc}")
+            return {"CANCELLED"}
+        if not finished:
+            return {"RUNNING_MODAL"}
+        report_all(self, [m for result in job.results for m in result.messages])
+        _select_only(context, [result.object for result in job.results])
         return {"FINISHED"}
 
     def _draw_common(self, layout):
@@ -121,15 +167,7 @@ class _ImportVolumeBase(ImportHelper):
         sub.prop(self, "frame_offset")
         sub.prop(self, "frame_mode")
         layout.prop(self, "use_relative_path")
-
-
-def _remove_object(obj):
-    data = obj.data
-    bpy.data.objects.remove(obj)
-    if isinstance(data, bpy.types.Mesh) and data.users == 0:
-        bpy.data.meshes.remove(data)
-    elif isinstance(data, bpy.types.Volume) and data.users == 0:
-        bpy.data.volumes.remove(data)
+        layout.prop(self, "files_as_channels")
 
 
 class VOLRAY_OT_import_raw(bpy.types.Operator, _ImportVolumeBase):
@@ -255,9 +293,17 @@ class VOLRAY_OT_import_vdb(bpy.types.Operator, _ImportVolumeBase):
             return paths[:1]  # several frames of one sequence selected: one object follows them all
         return paths
 
+    channel_grids: StringProperty(
+        name="Channel Grids",
+        description="Comma-separated grids shown as the channels of one object (same shape, at most 4), the first "
+                    "being the object's grid (replaces Grid); empty: one grid",
+        default="",
+    )
+
     def _read_kwargs(self, path: str) -> dict:
-        return {"grid": self.grid or None, "memory_budget_bytes": self.memory_budget_mib * 1024 * 1024,
-                "downsample": self.downsample}
+        grids = [g.strip() for g in self.channel_grids.split(",") if g.strip()]
+        return {"grid": (self.grid or None) if not grids else None, "channel_grids": grids,
+                "memory_budget_bytes": self.memory_budget_mib * 1024 * 1024, "downsample": self.downsample}
 
     def execute(self, context):
         if self.use_sequence:
@@ -275,6 +321,7 @@ class VOLRAY_OT_import_vdb(bpy.types.Operator, _ImportVolumeBase):
         layout.use_property_split = True
         layout.use_property_decorate = False
         layout.prop(self, "grid")
+        layout.prop(self, "channel_grids")
         layout.prop(self, "memory_budget_mib")
         layout.prop(self, "downsample")
         self._draw_common(layout)
@@ -315,7 +362,8 @@ class VOLRAY_OT_import_scan(bpy.types.Operator, _ImportVolumeBase):
     series: EnumProperty(name="Series", description="DICOM: the series to read (SeriesInstanceUID, description, "
                                                     "number of files)", items=_series_items)
     time_index: IntProperty(name="Time Point", description="NIfTI / TIFF: which time point of a 4D file "
-                                                           "(0 = the first)", default=0, min=0)
+                                                           "(0 = the first); with Sequence, the scene frame "
+                                                           "chooses", default=0, min=0)
 
     def _paths(self):
         from ..addon.io import formats

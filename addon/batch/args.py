@@ -14,11 +14,13 @@ import re
 from pathlib import Path
 
 from ..core import choices
+from ..core.channels import MAX_CHANNELS
 from ..core.clipping import MAX_CLIP_PLANES
 from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
 from .cameras import CAMERA_VIEWS, CameraSpec
 
-__all__ = ["BATCH_EARLY_TERMINATION", "ENGINES", "MODES", "BatchUsageError", "build_parser", "parse_args",
+__all__ = ["BATCH_EARLY_TERMINATION", "ENGINES", "MODES", "BatchUsageError", "build_parser", "channel_list",
+           "parse_args",
            "parse_camera", "parse_clip", "parse_crop", "parse_frames", "parse_shard", "parse_size", "parse_triple",
            "parse_window"]
 
@@ -254,8 +256,9 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     data.add_argument("--series", metavar="UID",
                       help="DICOM: the SeriesInstanceUID to render (default: the file's series, or the folder's "
                            "largest)")
-    data.add_argument("--time-index", metavar="N", type=int, default=0,
-                      help="NIfTI / TIFF: the time point of a 4D file (default 0)")
+    data.add_argument("--time-index", metavar="N", type=int, default=None,
+                      help="NIfTI / TIFF: render only this time point (0-based) of a 4D file (default: its time "
+                           "points are the frames, time point k at frame k + 1)")
     data.add_argument("--shape", metavar="X,Y,Z", type=lambda s: parse_triple(s, "--shape", int),
                       help="raw files: voxel counts along x, y, z (x fastest in the file)")
     data.add_argument("--dtype", metavar="T",
@@ -267,10 +270,11 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     data.add_argument("--byte-order", choices=choices.ids(choices.BYTE_ORDERS),
                       help="raw files: byte order (default little)")
     look = parser.add_argument_group("look")
-    look.add_argument("--tf", metavar="FILE|PRESET",
+    look.add_argument("--tf", metavar="FILE|PRESET", action="append", default=[],
                       help="transfer function: a volray-tf JSON file or a preset "
                            f"({', '.join(choices.ids(choices.TF_PRESETS))}); default: a grayscale ramp over the "
-                           "data's 0.5-99.5%% range (of the sequence's first file, so every frame has the same TF)")
+                           "data's 0.5-99.5%% range (of the sequence's first file, so every frame has the same TF); "
+                           "with several channels, once per channel in channel order (or not at all)")
     look.add_argument("--window", metavar="MIN:MAX", type=parse_window,
                       help="window in data units: replaces the TF's domain (the TF's shape is stretched over it)")
     look.add_argument("--mode", choices=MODES, default="composite",
@@ -298,12 +302,29 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
                            "1/255), from probe renders on every 4th pixel, certified a posteriori; the choice and "
                            "the estimate go to the log and the EXR metadata (gpu engine; replaces --step and "
                            "--early-termination)")
+    look.add_argument("--exact-filter", action="store_true",
+                      help="trilinear and TF-table filtering in float32 in the shader instead of the GPU's filter "
+                           "(8-bit sub-texel weights): exact where steep data meets a steep TF, about 2x the cost "
+                           "of a sample; --max-error turns it on by itself where it changes the image")
     look.add_argument("--no-jitter", dest="jitter", action="store_false",
                       help="sample every ray at the same offsets (default: per-pixel jitter seeded by the frame "
                            "number, deterministic, no wood-grain rings)")
     look.add_argument("--seed", type=int, default=0, metavar="N",
                       help="added to the frame number to seed the jitter (default 0); the same seed gives "
                            "bit-identical files")
+    mix = parser.add_argument_group("channels and label maps")
+    mix.add_argument("--channels", metavar="LIST",
+                     help=f"more channels after VOLUME's own, comma-separated: files of VOLUME's shape, or for a .vdb "
+                          f"VOLUME more grids of it (at most {MAX_CHANNELS} channels in all; a multi-component NRRD / "
+                          "MetaImage VOLUME gives its components by itself); mixed per sample in composite, added "
+                          "in mip / minip")
+    mix.add_argument("--labels", metavar="TABLE",
+                     help="render the last channel (VOLUME itself without --channels) as a label map coloured by "
+                          "this 3D Slicer (.ctbl, .txt) or ITK-SNAP colour table, over the other channels "
+                          "(composite mode); label values without an entry are magenta and listed in the log")
+    mix.add_argument("--label-smooth", action="store_true",
+                     help="with --labels: smooth label boundaries (the label of largest interpolated indicator) "
+                          "instead of the nearest voxel's label")
     cut = parser.add_argument_group("clipping")
     cut.add_argument("--clip", type=parse_clip, action="append", default=[], metavar="X,Y,Z,NX,NY,NZ",
                      help=f"a clip plane through the point X,Y,Z with normal NX,NY,NZ (world units of the rendered "
@@ -340,6 +361,13 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
                      help="gpu (the GLSL ray caster, default) or reference (the float64 CPU reference renderer, "
                           "same scene, camera and TF table: slow, for checking a GPU image)")
     farm = parser.add_argument_group("scale")
+    look.add_argument("--level", choices=choices.ids(choices.RENDER_LEVELS), default="1",
+                      help="composite volumes at full resolution (1, default) or a level of their resolution "
+                           "pyramid (2, 4, 8: each voxel the average of 2^3, 4^3, 8^3), built and cached on first "
+                           "use: quick renders of large volumes")
+    farm.add_argument("--cache-folder", metavar="DIR",
+                      help="where the resolution pyramids of large volumes are kept (default: beside the data in "
+                           ".volray_cache, or $VOLRAY_CACHE_DIR)")
     farm.add_argument("--resume", action="store_true", help="skip frames whose output file already exists")
     farm.add_argument("--shard", type=parse_shard, metavar="I/N",
                       help="render only every N-th frame of the range, starting with the I-th (0 <= I < N), so N "
@@ -351,6 +379,44 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
                            "worker needs a Python with bpy and distributed, and the VolRay files, the volumes and "
                            "the output folder at the same paths as here")
     return parser
+
+
+def channel_list(text) -> list:
+    """``--channels`` as its items (empty items are a usage error).
+
+    >>> channel_list("b.nhdr, c.nhdr"), channel_list(None)
+    (['b.nhdr', 'c.nhdr'], [])
+    """
+    if text is None:
+        return []
+    items = [item.strip() for item in str(text).split(",")]
+    if not all(items):
+        raise BatchUsageError(f"--channels must be comma-separated files or grid names, got {text!r}")
+    return items
+
+
+def _check_channel_args(parser, args) -> None:
+    """What the channel options need that no file is read for; the channel count against the --tf count is checked
+    by ``job.plan_job`` once VOLUME's components are known (still before any frame)."""
+    try:
+        args.channels = channel_list(args.channels)
+    except BatchUsageError as exc:
+        parser.error(str(exc))
+    args.tfs = list(args.tf)
+    args.tf = args.tfs[0] if len(args.tfs) == 1 else None  # the one-channel TF, as before
+    if len(args.channels) + 1 > MAX_CHANNELS:
+        parser.error(f"--channels lists {len(args.channels)} more channels; with VOLUME that is "
+                     f"{len(args.channels) + 1}, and one object holds at most {MAX_CHANNELS}")
+    if len(args.tfs) > MAX_CHANNELS:
+        parser.error(f"--tf given {len(args.tfs)} times; at most one per channel ({MAX_CHANNELS} channels)")
+    if args.label_smooth and not args.labels:
+        parser.error("--label-smooth is for --labels")
+    if args.labels and args.mode != "composite":
+        parser.error(f"--labels renders a label map in composite mode, not --mode {args.mode}")
+    if (args.channels or len(args.tfs) > 1) and args.mode not in choices.MIXTURE_MODES:
+        parser.error(f"several channels render in {', '.join(choices.MIXTURE_MODES)} mode, not --mode {args.mode}")
+    if args.window and (len(args.tfs) > 1 or args.channels):
+        parser.error("--window is for one channel; give each channel's window in its --tf file")
 
 
 def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
@@ -388,6 +454,7 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
         parser.error("--isovalue is for --mode iso")
     if args.isovalue is not None and not math.isfinite(args.isovalue):
         parser.error(f"--isovalue must be finite, got {args.isovalue}")
+    _check_channel_args(parser, args)
     if len(args.clip) > MAX_CLIP_PLANES:
         parser.error(f"--clip given {len(args.clip)} times; at most {MAX_CLIP_PLANES} clip planes per volume")
     if args.scheduler is not None and not re.fullmatch(r"(tcp|tls|inproc|ucx)://\S+", args.scheduler):
@@ -403,7 +470,7 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
                      f"{Path(args.volume).name} has its own header")
     if args.grid is not None and not name.endswith(".vdb"):
         parser.error(f"--grid is for .vdb files; {Path(args.volume).name} is not one")
-    if args.time_index < 0:
+    if args.time_index is not None and args.time_index < 0:
         parser.error(f"--time-index must be >= 0, got {args.time_index}")
     args.parser = parser
     return args

@@ -87,19 +87,23 @@ def _todo(job, args) -> tuple[list, int]:
 
 def run_local(job, frames, args, stop, started) -> CostSummary:
     """Render ``frames`` of ``job`` in this process, one after the other; stops at a failure unless --keep-going."""
+    from ..core.streaming import reporting
     from .frame_renderer import FrameAbandoned, FrameRenderer
+    from .preparation_bar import PreparationBar
 
     summary = CostSummary(workers=1)
     renderer = FrameRenderer(job)
     renderer.setup()
     summary.startup_seconds = time.perf_counter() - started
     progress = Progress(len(frames))
+    preparation = PreparationBar()
     run_start = time.perf_counter()
     for frame in frames:
         if stop.requested:
             break
         try:
-            record = renderer.render(frame, abandon=lambda: stop.requested)
+            with reporting(preparation.update):  # a bar with ETA while a volume is prepared
+                record = renderer.render(frame, abandon=lambda: stop.requested)
         except FrameAbandoned as exc:
             progress.note(str(exc))
             break

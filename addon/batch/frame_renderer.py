@@ -26,9 +26,16 @@ from .cameras import camera_for_frame
 from .frame_exr import exr_metadata, matrix_text, write_frame_exr
 from .frames import atomic_write
 from .job import BatchJob, InputError, expose_openvdb
+from .mixture_job import apply_mixture, mixture_metadata
 from .progress import FrameRecord
 
 __all__ = ["FrameAbandoned", "FrameRenderer"]
+
+
+#: The mixture reference's tolerance (the change of the image when its parts double): its pieces are integrated by
+#: 3-point Gauss across the LUT's kinks, so it converges more slowly than the scalar reference (1.3e-6 after 64
+#: doublings of a smooth two-channel scene); 1e-5 is a thousandth of what GPU comparisons allow.
+MIXTURE_REFERENCE_TOLERANCE = 1e-5
 
 
 class FrameAbandoned(RuntimeError):
@@ -75,6 +82,7 @@ class FrameRenderer:
 
     def __init__(self, job: BatchJob):
         self.job = job
+        self._frame = job.frames[0] if job.frames else 1  # the frame being rendered (a 4D file's time point)
         self.startup_seconds = 0.0
         self._ready = False
 
@@ -86,22 +94,31 @@ class FrameRenderer:
 
         if self.job.read_options.get("grid") is not None or self.job.volume.lower().endswith(".vdb"):
             expose_openvdb()
+        if self.job.cache_folder:
+            from ..io import pyramid_cache
+
+            pyramid_cache.set_cache_folder(self.job.cache_folder)
         # The factory startup file, not read_factory_settings: that also resets the preferences, which disables
         # an installed extension (this one) in the middle of its own command.
         bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
         scene = bpy.context.scene
         first = self.job.volume_path(self.job.frames[0])
         try:
-            self.obj = objects.create_volume_object(scene.collection, "Volume", first, self.job.read_options,
-                                                    tf_json=self.job.tf_json)
+            self.obj = objects.create_volume_object(scene.collection, "Volume", first,
+                                                    self.job.object_read_options(), tf_json=self.job.tf_json,
+                                                    volume=_cached_volume(first, self.job.read_options_at(
+                                                        self.job.frames[0])), use_sequence=self.job.time_points > 1)
         except (OSError, ValueError) as exc:
             raise InputError(f"cannot read {first}: {exc}") from None
         self.obj.volray.mode = self.job.mode
+        apply_mixture(self.obj, self.job)
         objects.set_isovalue(self.obj, self.job.isovalue)  # full precision: offset data (int32 near 2^30)
         self.obj.volray.evaluation = self.job.evaluation
         scene.volray.step_voxels = self.job.step
         scene.volray.early_termination = self.job.early_termination
         scene.volray.max_error = self.job.max_error
+        scene.volray.exact_filter = self.job.exact_filter
+        scene.volray.render_level = self.job.render_level
         scene.volray.jitter = self.job.jitter
         if self.job.seed:
             scene[engine.SEED_PROPERTY] = int(self.job.seed)
@@ -221,6 +238,7 @@ class FrameRenderer:
         record = FrameRecord(frame, str(self.job.output(frame)), pixels=self.job.width * self.job.height)
         start = time.perf_counter()
         scene = self.scene
+        self._frame = frame
         scene.frame_set(frame)
         path = self.job.volume_path(frame)
         if self.obj.volray.source_path != path:
@@ -266,6 +284,7 @@ class FrameRenderer:
                 # The matrices the engine ray-cast with (its camera at this frame, exactly).
                 "view_matrix": matrix_text(stats["view_matrix"]),
                 "projection_matrix": matrix_text(stats["projection_matrix"])}
+        meta.update(self._note_warnings(record, stats.get("warnings", ())))
         return passes, meta
 
     def _march_metadata(self, stats: dict, record) -> dict:
@@ -289,7 +308,19 @@ class FrameRenderer:
                 "early_termination_bias_bound": repr(max(1.0 - threshold, 0.0)),
                 "notes": record.notes, **quality}
 
+    @staticmethod
+    def _note_warnings(record, warnings) -> dict:
+        """The render's warnings (a label value without a table entry ...) join the frame's log notes and, when
+        there are any, the EXR metadata."""
+        if not warnings:
+            return {}
+        text = "; ".join(warnings)
+        record.notes = "; ".join(n for n in (record.notes, text) if n)
+        return {"warnings": text}
+
     def _render_reference(self, bpy, record, path):
+        if self.job.channels or self.job.labels is not None:
+            return self._render_mixture_reference(bpy, record, path)
         from ..blender import clip_objects, engine, scene_volumes
         from ..core import reference
         from ..core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
@@ -298,7 +329,7 @@ class FrameRenderer:
         depsgraph = bpy.context.evaluated_depsgraph_get()
         width, height = self.job.width, self.job.height
         view, projection = engine.camera_matrices(depsgraph, self.scene.camera, width, height)
-        volume = _cached_volume(path, self.job.read_options)
+        volume = _cached_volume(path, self.job.read_options_at(self._frame))
         matrix_world = np.array([list(r) for r in self.obj.matrix_world], dtype=np.float64)
         texture_to_world = self._texture_to_world(path)
         voxel = scene_volumes.world_voxel_length(matrix_world, volume.index_to_object)
@@ -307,7 +338,8 @@ class FrameRenderer:
         record.setup_seconds = time.perf_counter() - setup_start
         cast_start = time.perf_counter()
         clipping = clip_objects.object_clipping(self.obj, depsgraph)  # the cuts the engine applies, this frame
-        rgba, info = reference.render_reference(volume.array, texture_to_world, lut.lookup, view, projection,
+        array = self._reference_array(volume)
+        rgba, info = reference.render_reference(array, texture_to_world, lut.lookup, view, projection,
                                                 width, height, mode=self.job.mode, isovalue=self.job.isovalue,
                                                 clipping=clipping)
         record.raycast_seconds = time.perf_counter() - cast_start
@@ -337,9 +369,60 @@ class FrameRenderer:
                 "view_matrix": matrix_text(view), "projection_matrix": matrix_text(projection)}
         return passes, meta
 
+    def _render_mixture_reference(self, bpy, record, path):
+        """The job's channels and label map through ``core.mixture_reference`` in float64: the same arrays, LUTs
+        and label rows the engine draws (``blender.scene_mixture.resolve_mixture``), the same camera and cuts."""
+        from ..blender import clip_objects, engine, scene_mixture, scene_volumes
+        from ..core.mixture_reference import render_mixture_reference
+
+        setup_start = time.perf_counter()
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        width, height = self.job.width, self.job.height
+        view, projection = engine.camera_matrices(depsgraph, self.scene.camera, width, height)
+        matrix_world = np.array([list(r) for r in self.obj.matrix_world], dtype=np.float64)
+        sv = scene_volumes.load_object(self.obj, matrix_world, self.scene.frame_current)
+        warnings = []
+        mix = scene_mixture.resolve_mixture(sv, warnings)
+        if mix.labels is not None and mix.labels[1].missing:
+            warnings.append(mix.labels[1].warning(f"{self.obj.name}: labels"))
+        record.setup_seconds = time.perf_counter() - setup_start
+        cast_start = time.perf_counter()
+        rgba, info = render_mixture_reference(mix.classifies(sv.world_voxel), self._texture_to_world(path), view,
+                                              projection, width, height, mode=self.job.mode, labels=mix.labels,
+                                              clipping=clip_objects.object_clipping(self.obj, depsgraph),
+                                              tolerance=MIXTURE_REFERENCE_TOLERANCE)
+        record.raycast_seconds = time.perf_counter() - cast_start
+        passes = {"color": rgba.astype(np.float32), "depth": np.full((height, width), 1e10, dtype=np.float32),
+                  "samples": np.zeros((height, width), dtype=np.float32)}
+        meta = {"depth": "not computed by the reference engine for channels and label maps (1e10 everywhere)",
+                "samples_channel": "zero: the reference engine counts no samples",
+                "reference_converged": bool(info["converged"]),
+                "reference_error_estimate": repr(float(info["error_estimate"])),
+                "reference_tolerance": repr(MIXTURE_REFERENCE_TOLERANCE),
+                "early_termination": "off (the reference integrates every ray to its end)",
+                "early_termination_bias_bound": "0.0", **self._note_warnings(record, warnings),
+                "view_matrix": matrix_text(view), "projection_matrix": matrix_text(projection)}
+        return passes, meta
+
+    def _reference_array(self, volume):
+        """The voxels the engine draws: the data, or with --level its pyramid level (the same box)."""
+        factor = int(self.job.render_level)
+        if factor <= 1 or self.job.mode != "composite":
+            return volume.array
+        from ..render import preparation
+
+        resources = _session().resources
+        key, _volume = resources.data_cache.get(self.job.volume_path(self._frame), self.job.read_options_at(
+            self._frame))
+        if factor not in preparation.ensure_pyramid(key, volume.array, resources):
+            return volume.array
+        level = preparation.preview_level(key, volume.array.shape, max(1, volume.array.size // factor ** 3),
+                                          resources)
+        return volume.array if level is None else level.array  # chosen as the engine does (scene_volumes._at_level)
+
     def _texture_to_world(self, path: str) -> np.ndarray:
         """The volume's texture box in the world (float64), as the engine and the reference place it."""
-        volume = _cached_volume(path, self.job.read_options)
+        volume = _cached_volume(path, self.job.read_options_at(self._frame))
         matrix_world = np.array([list(r) for r in self.obj.matrix_world], dtype=np.float64)
         return matrix_world @ volume.texture_to_object
 
@@ -348,6 +431,7 @@ class FrameRenderer:
 
         return {"version": volray_version(), "blender": bpy.app.version_string, "engine": self.job.engine,
                 "mode": self.job.mode, "tf_hash": self.job.tf_hash, "tf": self.job.tf_json,
+                "render_level": self.job.render_level,
                 "step_voxels": (repr(self.job.step) if not self.job.max_error
                                 else "chosen for max_error (step_voxels_used)"),
                 "frame": frame, "source": Path(path).name,
@@ -357,7 +441,8 @@ class FrameRenderer:
                 "jitter": f"seed {frame + self.job.seed}" if self.job.jitter and self.job.engine == "gpu" else "off",
                 "premultiplied": "yes", "color_space": "linear Rec.709 (scene linear)",
                 "depth_unit": "world units along the camera axis; 1e10 where no hit",
-                "texture_to_world": matrix_text(self._texture_to_world(path)), **self._clip_metadata(frame)}
+                "texture_to_world": matrix_text(self._texture_to_world(path)), **self._clip_metadata(frame),
+                **mixture_metadata(self.job)}
 
     def _save_png(self, bpy, tmp: Path, passes):
         if self.job.engine == "gpu":

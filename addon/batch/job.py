@@ -17,14 +17,12 @@ from pathlib import Path
 from ..io import tf_json
 from .args import BatchUsageError
 from .cameras import box_corners
+from .errors import InputError
 from .frames import has_frame_number, output_path
+from .mixture_job import mixture_hash, plan_channels
 
 __all__ = ["BatchJob", "InputError", "early_termination_text", "expose_openvdb", "frame_error_message", "plan_job",
            "step_text"]
-
-
-class InputError(RuntimeError):
-    """An input file cannot be used (exit status 1); the message names the file and the fix."""
 
 
 @dataclass
@@ -61,8 +59,14 @@ class BatchJob:
     evaluation: str = "exact"  # mip, minip, average, iso: core/choices.py EVALUATIONS
     early_termination: float = 1.0 - 1e-6  # args.BATCH_EARLY_TERMINATION; 1 is off
     max_error: float = 0.0  # > 0: the engine chooses step, method and early termination (core/quality.py)
+    exact_filter: bool = False  # the shader's float32 trilinear filter instead of the hardware's
+    time_points: int = 1  # > 1: one 4D file whose time points are the frames (io.sequence_frames.frame_time_index)
+    cache_folder: str = ""  # --cache-folder: the pyramid cache (io.pyramid_cache.set_cache_folder)
+    render_level: str = "1"  # --level: the data ("1") or a pyramid level's factor (core/choices.py RENDER_LEVELS)
     clip: list = field(default_factory=list)  # per plane: [first frame's X,Y,Z,NX,NY,NZ] (+ the last frame's)
     crop: list | None = None  # [[I0, J0, K0], [I1, J1, K1]] in voxel index coordinates
+    channels: list = field(default_factory=list)  # a mixture's channels (mixture_job.plan_channels); [] for one
+    labels: dict | None = None  # --labels: the table's entries and the boundary (the last channel is the label map)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -83,6 +87,22 @@ class BatchJob:
         s = self.sequence
         seq = Sequence(Path(s["folder"]), s["prefix"], s["suffix"], s["padding"], tuple(s["frames"]))
         return str(frame_path(seq, frame, "extend"))
+
+    def read_options_at(self, frame: int) -> dict:
+        """The read options of the data frame ``frame`` shows: a 4D file's time point, or the job's options."""
+        if self.time_points <= 1:
+            return self.read_options
+        from ..io.sequence_frames import frame_time_index
+
+        return {**self.read_options, "time_index": frame_time_index(self.time_points, frame)}
+
+    def object_read_options(self) -> dict:
+        """What the scene object stores: a 4D file's object follows the scene frame through its time points."""
+        if self.time_points <= 1:
+            return self.read_options
+        from ..io.sequence_frames import TIME_SERIES_OPTION
+
+        return {**self.read_options, TIME_SERIES_OPTION: True}
 
     def output(self, frame: int) -> Path:
         return output_path(self.out, frame)
@@ -169,7 +189,7 @@ def _read_options(args, path: Path) -> dict:
             options["grid"] = args.grid
     if getattr(args, "series", None):
         options["series"] = args.series  # read_volume refuses it for anything but DICOM, time_index likewise
-    if getattr(args, "time_index", 0):
+    if getattr(args, "time_index", None):
         options["time_index"] = args.time_index
     return options
 
@@ -291,7 +311,15 @@ def plan_job(args) -> BatchJob:
         volume = read_volume(first, **options)
     except (VolumeReadError, OSError) as exc:
         raise InputError(f"cannot read {first}: {exc}") from None
+    # A 4D file's time points are the frames unless --time-index picks one (a numbered series of 4D files shows
+    # each file's first time point).
+    time_points = int(volume.metadata.get("time_points", 1) or 1)
+    time_points = time_points if sequence is None and getattr(args, "time_index", None) is None else 1
     tf = _load_tf(args, volume)
+    channels, labels = plan_channels(args, first, options, volume, sequence, _read_options, _load_tf)
+    tf_text, tf_hash = tf_json.to_json(tf), tf.content_hash()
+    if channels or labels:
+        tf_text, tf_hash = channels[0]["tf_json"] or tf_text, mixture_hash(channels, labels)
     scene_defaults = _scene_defaults(args.camera_from) if args.camera_from else None
     if args.frames is not None:
         first_frame, last_frame = args.frames
@@ -299,6 +327,8 @@ def plan_job(args) -> BatchJob:
         first_frame, last_frame = scene_defaults["frames"]
     elif sequence is not None:
         first_frame, last_frame = sequence["frames"][0], sequence["frames"][-1]
+    elif time_points > 1:  # one 4D file: time point k is frame k + 1
+        first_frame, last_frame = 1, time_points
     elif args.camera is not None and args.camera.kind == "orbit":
         first_frame, last_frame = 1, args.camera.orbit_frames
     else:
@@ -313,7 +343,7 @@ def plan_job(args) -> BatchJob:
     _check_crop(getattr(args, "crop", None), volume.array.shape)
     return BatchJob(
         volume=str(first),
-        read_options=options, sequence=sequence, tf_json=tf_json.to_json(tf), tf_hash=tf.content_hash(),
+        read_options=options, sequence=sequence, tf_json=tf_text, tf_hash=tf_hash, channels=channels, labels=labels,
         mode=args.mode, isovalue=float(isovalue), step=float(args.step), width=size[0], height=size[1],
         camera=None if args.camera_from else str(args.camera),
         camera_from=str(Path(args.camera_from).absolute()) if args.camera_from else None,
@@ -321,5 +351,8 @@ def plan_job(args) -> BatchJob:
         out=str(Path(args.out).absolute()), png=args.png, half=args.half, engine=args.engine, jitter=args.jitter,
         seed=args.seed, box_corners=corners, evaluation=getattr(args, "evaluation", "exact"),
         early_termination=float(args.early_termination), max_error=float(getattr(args, "max_error", None) or 0.0),
+        exact_filter=bool(getattr(args, "exact_filter", False)), time_points=time_points,
+        cache_folder=str(Path(args.cache_folder).absolute()) if getattr(args, "cache_folder", None) else "",
+        render_level=str(getattr(args, "level", "1")),
         clip=[[list(pose) for pose in plane] for plane in getattr(args, "clip", [])],
         crop=[list(c) for c in args.crop] if getattr(args, "crop", None) else None)

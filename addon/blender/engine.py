@@ -13,7 +13,9 @@ import numpy as np
 
 from ..core.camera import as_matrix
 from ..core.version import volray_version
-from . import scene_volumes, session, viewport
+from ..render import mesh_pass
+from . import scene_changes, scene_meshes, scene_volumes, session, viewport
+from .preparation_progress import engine_progress
 from .scene_draw import SEED_PROPERTY, choose_quality, draw_scene, jitter_seed
 
 __all__ = ["VolRayRenderEngine", "SEED_PROPERTY", "SAMPLES_PASS", "render_size", "camera_matrices", "camera_depth"]
@@ -89,14 +91,18 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         if self.test_break():  # Esc, or a cancelled job: nothing is drawn or written
             return
         draw_start = time.perf_counter()
-        choice = None
+        choice = meshes = None
         try:
+            meshes = self._mesh_pass(depsgraph, view, projection, width, height)
+            depth = meshes.depth if meshes is not None else None
             if scene.volray.max_error > 0.0:
-                frame, choice = self._render_to_max_error(depsgraph, view, projection, width, height)
+                frame, choice = self._render_to_max_error(depsgraph, view, projection, width, height, depth)
                 if frame is None:
                     return
             else:
-                frame = draw_scene(depsgraph, view, projection, width, height, viewport=False)
+                with engine_progress(self):  # a volume prepared here shows its progress; Esc stops it
+                    frame = draw_scene(depsgraph, view, projection, width, height, viewport=False, scene_depth=depth)
+            mesh_z = _over_meshes(frame, meshes, projection) if meshes is not None else None
         except scene_volumes.SceneVolumeError as exc:
             self._fail(str(exc))
             return
@@ -109,7 +115,8 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
             return
         if choice is not None:
             frame.stats.update(choice.as_stats())
-        self._write_result(frame, width, height, view, projection, _stamp_fields(depsgraph, frame, view, projection))
+        self._write_result(frame, width, height, view, projection, _stamp_fields(depsgraph, frame, view, projection),
+                           mesh_z)
         self.update_progress(1.0)
         # Reading, table baking, GPU upload and read-back: the draw's time outside ray casting and compiling
         # (and outside a max-error render's probes, reported apart).
@@ -129,7 +136,16 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         for warning in frame.stats.get("warnings", ()):
             self.report({"WARNING"}, f"VolRay: {warning}")
 
-    def _render_to_max_error(self, depsgraph, view, projection, width, height):
+    def _mesh_pass(self, depsgraph, view, projection, width, height):
+        """The scene's meshes drawn on the GPU (``render.mesh_pass``), or None: none, or Meshes in Final Render off."""
+        if not depsgraph.scene.volray.render_meshes:
+            return None
+        meshes = scene_meshes.collect_meshes(depsgraph)
+        if not meshes:
+            return None
+        return mesh_pass.draw_meshes(meshes, view, projection, width, height, session.current().mesh_cache())
+
+    def _render_to_max_error(self, depsgraph, view, projection, width, height, scene_depth=None):
         """Probes choose the march (``core.quality``), then the frame is drawn and certified on every pixel;
         ``(None, None)`` when cancelled."""
         from ..core.quality import certify_frame
@@ -138,8 +154,11 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
         if self.test_break():
             return None, None
         self.update_progress(0.5)
+        from ..render.params import STEP_VOXELS_MIN
+
         return certify_frame(lambda setting: draw_scene(depsgraph, view, projection, width, height, viewport=False,
-                                                        setting=setting), choice)
+                                                        setting=setting, scene_depth=scene_depth), choice,
+                             min_step=STEP_VOXELS_MIN)
 
     def update_render_passes(self, scene=None, renderlayer=None):
         """Declare VolRay's passes so the compositor and multilayer EXR output see them."""
@@ -148,13 +167,15 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
             self.register_pass(scene, renderlayer, "Depth", 1, "Z", "VALUE")
         self.register_pass(scene, renderlayer, SAMPLES_PASS, 1, "X", "VALUE")
 
-    def _write_result(self, frame, width, height, view, projection, stamp_fields=None):
+    def _write_result(self, frame, width, height, view, projection, stamp_fields=None, mesh_z=None):
         self.add_pass(SAMPLES_PASS, 1, "X")
         result = self.begin_result(0, 0, width, height)
         layer = result.layers[0]
         # foreach_set copies the buffer at once; `rect = array` converts element by element (5 s at 512x512).
         layer.passes["Combined"].rect.foreach_set(np.ascontiguousarray(frame.color, dtype=np.float32).ravel())
         depth = camera_depth(frame.depth, view, projection)
+        if mesh_z is not None:  # the nearer of the volume's first visible sample and the meshes
+            depth = np.minimum(depth, mesh_z)
         depth_pass = layer.passes.find_by_name("Depth", "")
         if depth_pass is not None:
             depth_pass.rect.foreach_set(np.ascontiguousarray(depth, dtype=np.float32).ravel())
@@ -171,10 +192,20 @@ class VolRayRenderEngine(bpy.types.RenderEngine):
             state.last_render.passes.update(color=frame.color, depth=depth, samples=frame.samples)
 
     def view_update(self, context, depsgraph):
-        pass
+        """What changed (data, TF, settings, camera ...): recorded, and the Rendered viewport refines anew."""
+        scene_changes.record_updates(depsgraph)
 
     def view_draw(self, context, depsgraph):
         viewport.draw_rendered_view(self, context, depsgraph)
+
+
+def _over_meshes(frame, meshes, projection) -> np.ndarray:
+    """Composite the frame's volumes over the meshes' colour (their rays already end at the meshes); returns the
+    meshes' Z pass for the depth (the final render reads back: only viewports must not)."""
+    rgba, window_depth = mesh_pass.read_meshes(meshes)
+    frame.color = frame.color + (1.0 - frame.color[..., 3:4]) * rgba
+    frame.stats["meshes_seconds"] = meshes.seconds
+    return mesh_pass.window_depth_to_z(window_depth, projection)
 
 
 def _stamp_fields(depsgraph, frame, view=None, projection=None) -> dict:

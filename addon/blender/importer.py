@@ -31,9 +31,11 @@ import bpy
 
 from ..io import dicom, formats, raw, sequence_frames, vdb
 from ..io.errors import VolumeReadError
-from . import objects, session
+from ..render import preparation
+from . import import_channels, mixture_setup, objects, session
 
-__all__ = ["ImportResult", "VolumeImportWarning", "import_volume", "import_volume_report", "read_options_for",
+__all__ = ["ImportResult", "VolumeImportWarning", "import_volume", "import_volume_report", "import_volume_steps",
+           "read_options_for",
            "use_volray_for_volume_object"]
 
 #: Raw layout keys a caller may give (``raw_options``); anything not given comes from the file name.
@@ -145,11 +147,9 @@ def _stored(path: str, relative: bool) -> str:
 
 
 def storage_plan(key, volume):
-    """How the volume's values will be stored on the GPU (``core.texture_formats``): one streaming pass over
-    the data, cached under its data key where the renderer looks for it (``render.draw_items``)."""
-    from ..core.texture_formats import plan_for_array
-
-    return session.current().resources.cached("storage_plan", key, lambda: plan_for_array(volume.array))
+    """How the volume's values will be stored on the GPU (``core.texture_formats``): from the one streaming pass
+    over the data (``render.preparation``), cached under its data key where the renderer looks for it."""
+    return preparation.prepared(volume.array, key, session.current().resources).plan
 
 
 def _messages(name: str, volume, plan=None) -> list:
@@ -174,25 +174,72 @@ def _messages(name: str, volume, plan=None) -> list:
     return out
 
 
-def import_volume_report(path, collection=None, *, name=None, raw_options=None, grid=None, nonfinite="zero",
-                         memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False, sequence=False,
-                         frame_offset=0, frame_mode="extend", relative_path=False, tf_json="",
-                         frame=None, series=None, time_index=0) -> ImportResult:
-    """:func:`import_volume`, returning the object with the messages the import produced (for operators)."""
+def import_volume_report(path, collection=None, *, progress=None, **read_options) -> ImportResult:
+    """:func:`import_volume`, returning the object with the messages the import produced (for operators).
+
+    ``progress(done, total, text)`` is called while the volume is prepared (``core.streaming``); raising
+    ``core.streaming.PreparationCancelled`` there stops the import before anything is made.
+    """
+    steps = import_volume_steps(path, collection, **read_options)
+    while True:
+        try:
+            done, total, text = next(steps)
+        except StopIteration as finished:
+            return finished.value
+        if progress is not None:
+            try:
+                progress(done, total, text)
+            except BaseException:
+                steps.close()
+                raise
+
+
+def _time_points(path: str) -> int:
+    """How many time points a NIfTI or TIFF file holds (1 for other formats and 3D files; read errors surface
+    at the import's own read)."""
+    if formats.volume_format(path) not in formats.TIME_FORMATS:
+        return 1
+    try:
+        _key, first = session.current().resources.data_cache.get(path, read_options_for(path)[0])
+    except (OSError, ValueError):
+        return 1
+    return int(first.metadata.get("time_points", 1) or 1)
+
+
+def import_volume_steps(path, collection=None, *, name=None, raw_options=None, grid=None, nonfinite="zero",
+                        memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False, sequence=False,
+                        frame_offset=0, frame_mode="extend", relative_path=False, tf_json="",
+                        frame=None, series=None, time_index=0, channel_files=(), channel_grids=()):
+    """The import as a generator: reads the file, yields ``(done, total, text)`` while its data is prepared (one
+    streaming pass: storage plan, macro grid, pyramid), then makes the object and returns the ``ImportResult``.
+    Closing it before the end (Esc in the import operator) makes nothing: every data-block is created after the
+    last yield."""
     given = str(path)
     abs_path = bpy.path.abspath(given)
     seq = None
     read_path = abs_path
-    if sequence:
+    time_points = _time_points(abs_path) if sequence else 1
+    if sequence and time_points <= 1:
         seq = sequence_frames.sequence_of(abs_path)
         read_path = sequence_frames.frame_file(abs_path, _scene_frame(frame), frame_offset, frame_mode)
+    if time_points > 1:  # one 4D file (NIfTI, TIFF): its time points are the frames
+        time_index = sequence_frames.frame_time_index(time_points, _scene_frame(frame), frame_offset, frame_mode)
+    grid = import_channels.object_grid(grid, channel_grids)
     options, settings = read_options_for(read_path, raw_options=raw_options, grid=grid, nonfinite=nonfinite,
                                          memory_budget_bytes=memory_budget_bytes, downsample=downsample,
                                          series=series, time_index=time_index)
     key, volume = session.current().resources.data_cache.get(read_path, options)  # every read error is here
+    if time_points > 1:  # the object keeps the flag, not this frame's time point
+        options = {**{k: v for k, v in options.items() if k != "time_index"},
+                   sequence_frames.TIME_SERIES_OPTION: True}
+    specs = import_channels.channel_specs(read_path, volume, channel_files, channel_grids, dict(
+        raw_options=raw_options, nonfinite=nonfinite, memory_budget_bytes=memory_budget_bytes,
+        downsample=downsample, relative_path=relative_path, options_for=read_options_for, stored=_stored,
+        frame=(_scene_frame(frame), frame_offset, frame_mode) if sequence else None))
     if sequence:
         settings.update(use_sequence=True, frame_offset=int(frame_offset), frame_mode=str(frame_mode).lower())
     name = name or volume.metadata.get("series_description") or _object_name(Path(abs_path), seq)
+    prepared = yield from preparation.prepare_steps_for(volume.array, key, session.current().resources, name)
     collection = collection or bpy.context.collection or bpy.context.scene.collection
     stored = _stored(abs_path, relative_path)
     if formats.volume_format(read_path) == "vdb":
@@ -205,7 +252,9 @@ def import_volume_report(path, collection=None, *, name=None, raw_options=None, 
                                         blender_sequence=blender_sequence, **settings)
     else:
         obj = objects.create_volume_object(collection, name, stored, options, tf_json, volume=volume, **settings)
-    return ImportResult(obj, volume, _messages(obj.name, volume, storage_plan(key, volume)))
+    mixture_setup.fill_channels(obj.volray.mixture, specs)
+    return ImportResult(obj, volume, _messages(obj.name, volume, prepared.plan)
+                        + import_channels.channel_messages(obj.name, specs))
 
 
 def import_volume(path, collection=None, **read_options):
@@ -228,7 +277,10 @@ def import_volume(path, collection=None, **read_options):
         frame + offset), ``frame_mode`` (``'extend'``, ``'repeat'``, ``'ping_pong'``, ``'error'``),
         ``relative_path`` (store a ``//`` path; the .blend must be saved), ``tf_json``, ``name``, ``frame``
         (the frame read now; default the scene's), ``series`` (DICOM SeriesInstanceUID; default the file's
-        series, or the folder's largest), ``time_index`` (NIfTI / TIFF time point; default 0).
+        series, or the folder's largest), ``time_index`` (NIfTI / TIFF time point; default 0), ``channel_files``
+        (more files of the same shape, each a channel after the file's own), ``channel_grids`` (VDB: the grids
+        shown as channels, the first being the object's grid). A multi-component NRRD / MetaImage file's components
+        are channels by themselves; at most 4 channels in all, of one shape, else nothing is made.
 
     Returns
     -------

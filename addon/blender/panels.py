@@ -3,6 +3,7 @@
 import bpy
 
 from ..core.choices import EVALUATED_MODES
+from . import mixture_panel
 
 
 def draw_render_settings(layout, settings):
@@ -13,11 +14,15 @@ def draw_render_settings(layout, settings):
     chosen.prop(settings, "step_voxels")
     chosen.prop(settings, "early_termination")
     chosen.prop(settings, "preintegrated")
+    chosen.prop(settings, "exact_filter")
     layout.prop(settings, "skipping")
     if settings.skipping:
         layout.prop(settings, "proxy_start")
     layout.prop(settings, "jitter")
     layout.prop(settings, "jitter_viewport")
+    layout.prop(settings, "frame_budget")
+    layout.prop(settings, "render_meshes")
+    layout.prop(settings, "render_level")
     layout.prop(settings, "max_steps")
     layout.prop(settings, "max_texture_size")
     layout.prop(settings, "gpu_memory_mb")
@@ -38,6 +43,8 @@ def draw_object_settings(layout, settings):
         layout.prop(settings, "frame_offset")
         layout.prop(settings, "frame_mode")
     draw_clip_objects(layout, settings)
+    mixture_panel.draw_channels(layout, settings)
+    mixture_panel.draw_label_map(layout, settings)
 
 
 def draw_clip_objects(layout, settings):

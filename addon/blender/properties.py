@@ -15,8 +15,10 @@ from bpy.props import (
     StringProperty,
 )
 
-from ..core.choices import CLIP_KEEP, EVALUATIONS, OBJECT_FRAME_MODES, RENDER_MODES, enum_items
+from ..core.choices import CLIP_KEEP, EVALUATIONS, OBJECT_FRAME_MODES, RENDER_LEVELS, RENDER_MODES, enum_items
 from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
+from .mixture_properties import CLASSES as MIXTURE_CLASSES
+from .mixture_properties import VolRayMixtureSettings
 from .tf_tree import TREE_IDNAME
 
 MODE_ITEMS = enum_items(RENDER_MODES)
@@ -123,8 +125,9 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
     # Time series (addon/io/sequence_frames.py): the source path is one member or a #### pattern of a numbered sequence.
     use_sequence: BoolProperty(
         name="Sequence",
-        description="The source is one file of a numbered sequence (smoke_0001.vdb ...); the file drawn follows "
-                    "the scene frame, and only that file is read",
+        description="The source is one file of a numbered sequence (smoke_0001.vdb ...), or a 4D NIfTI / TIFF "
+                    "whose time points are the frames; what is drawn follows the scene frame, and only that file "
+                    "or time point is read",
         default=False,
     )
     frame_offset: frame_offset_property()
@@ -133,6 +136,11 @@ class VolRayObjectSettings(bpy.types.PropertyGroup):
         name="Clip Objects",
         description="Clip planes (Empties, at most 8) and a crop box (an object with bounds) cutting this volume",
         type=VolRayClipObject,
+    )
+    mixture: PointerProperty(
+        name="Channels and Labels",
+        description="Multi-channel volume and label map settings (addon/blender/mixture_properties.py)",
+        type=VolRayMixtureSettings,
     )
 
 
@@ -176,6 +184,14 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
                     "changes): sharp transfer functions need 8-16x fewer samples for the same error",
         default=False,
     )
+    exact_filter: BoolProperty(
+        name="Exact Filtering",
+        description=("Trilinear and TF-table filtering in float32 in the shader instead of the GPU's filter, whose "
+                     "sub-texel weights have 8 bits: exact where steep data meets a steep TF (small, magnified "
+                     "volumes); about 2x the cost of a sample on llvmpipe. Max Error turns it on where it changes "
+                     "the image"),
+        default=False,
+    )
     skipping: BoolProperty(
         name="Empty-Space Skipping",
         description="Jump over macro cells the transfer function makes fully transparent (changes no pixel)",
@@ -187,6 +203,26 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
                     "visible cell (object-order skipping; changes no pixel; measured slower than the shader's own "
                     "jumps on the CPU renderer, so off by default)",
         default=False,
+    )
+    frame_budget: FloatProperty(
+        name="Viewport Frame Budget",
+        description=("Seconds the first viewport redraw after a change may take: it draws a coarser image (fewer "
+                     "pixels, a longer step) predicted to fit, then refines redraw by redraw to full quality, "
+                     "which equals the final render (default 1/30 s)"),
+        default=1.0 / 30.0, min=0.001, max=10.0, soft_max=0.5, precision=3, unit="TIME_ABSOLUTE",
+    )
+    render_level: EnumProperty(
+        name="Render Level",
+        description=("Resolution final renders (and the settled viewport) draw composite volumes at: the data, or a "
+                     "level of its resolution pyramid (each voxel the average of 2^3, 4^3 ... voxels; built and "
+                     "cached beside the data on first use), for quick renders of large volumes"),
+        items=enum_items(RENDER_LEVELS), default="1",
+    )
+    render_meshes: BoolProperty(
+        name="Meshes in Final Render",
+        description=("Final renders also draw the scene's visible mesh objects (material viewport colour, studio "
+                     "headlight, depth tested) and end each volume's rays at them; off: volumes only"),
+        default=True,
     )
     max_texture_size: IntProperty(
         name="Max Texture Size",
@@ -208,7 +244,7 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
     )
 
 
-_CLASSES = (VolRayClipObject, VolRayObjectSettings, VolRayRenderSettings)
+_CLASSES = (VolRayClipObject, *MIXTURE_CLASSES, VolRayObjectSettings, VolRayRenderSettings)
 
 
 def register():

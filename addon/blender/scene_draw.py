@@ -16,28 +16,56 @@ from . import scene_volumes, session
 SEED_PROPERTY = "volray_jitter_seed_offset"
 
 
-def draw_scene(depsgraph, view, projection, width, height, viewport: bool, setting=None) -> raycast.FrameResult:
-    """Ray-cast every visible VolRay object of an evaluated scene for one camera.
+def draw_scene(depsgraph, view, projection, width, height, viewport: bool, setting=None,
+               scene_depth=None) -> raycast.FrameResult:
+    """Ray-cast every visible VolRay object of an evaluated scene for one camera, read back (final renders).
 
     ``setting`` (a ``core.quality.QualitySetting``) replaces the scene's step, pre-integration and early
-    termination: what a max-error render chose (``choose_quality``).
+    termination: what a max-error render chose (``choose_quality``). ``scene_depth``: a window-depth texture of
+    opaque geometry of this size (``render.mesh_pass``) where the rays end.
     """
-    return draw_scene_items(depsgraph, view, projection, width, height, viewport, setting=setting)
+    return draw_scene_items(depsgraph, view, projection, width, height, viewport, scene_depth, setting)
 
 
 def draw_scene_items(depsgraph, view, projection, width, height, viewport: bool, scene_depth=None, setting=None):
-    """``draw_scene`` with an optional depth texture of opaque geometry that ends the rays (the overlay)."""
+    """``draw_scene`` with an optional depth texture of opaque geometry that ends the rays."""
     scene = depsgraph.scene
-    step_voxels = scene.volray.step_voxels if setting is None else setting.step_voxels
-    items, step_world = scene_volumes.collect_draw_items(depsgraph, step_voxels, view, projection, setting)
-    if scene_depth is not None:
-        items = draw_items.with_scene_depth(items, scene_depth)
-    march = scene_volumes.march_settings(scene, step_world, viewport, setting)
-    march = with_seed_offset(march, scene)
+    items, march, step_world = _scene_march(depsgraph, view, projection, viewport, scene_depth, setting)
     frame = raycast.render_frame(items, view, projection, width, height, march, cache=session.current().frame_cache())
     frame.stats.update(step_world=step_world, volumes=len(items), warnings=list(session.current().scene_warnings),
                        storage=storage_summary(items), **scene_volumes.march_stats(scene, march, setting))
     return frame
+
+
+def draw_scene_gpu(depsgraph, view, projection, width, height, scene_depth=None, step_scale: float = 1.0,
+                   preview_texels: int | None = None):
+    """The viewport's frame: the same draw items and march, composited on the GPU and never read back
+    (``raycast.GPUFrame``). ``step_scale`` lengthens the step of a coarse progressive level, and
+    ``preview_texels`` lets it draw large volumes from a cached pyramid level."""
+    scene = depsgraph.scene
+    setting = None
+    if step_scale != 1.0:
+        from ..core.quality import QualitySetting
+
+        setting = QualitySetting(scene.volray.step_voxels * step_scale, scene.volray.preintegrated,
+                                 scene.volray.early_termination, scene.volray.exact_filter)
+    items, march, step_world = _scene_march(depsgraph, view, projection, True, scene_depth, setting, preview_texels)
+    frame = raycast.render_frame_gpu(items, view, projection, width, height, march,
+                                     cache=session.current().frame_cache())
+    frame.stats.update(step_world=step_world, warnings=list(session.current().scene_warnings))
+    return frame
+
+
+def _scene_march(depsgraph, view, projection, viewport: bool, scene_depth, setting, preview_texels=None):
+    """The scene's draw items (rays ending at ``scene_depth`` where given), march settings and world step."""
+    scene = depsgraph.scene
+    step_voxels = scene.volray.step_voxels if setting is None else setting.step_voxels
+    items, step_world = scene_volumes.collect_draw_items(depsgraph, step_voxels, view, projection, setting,
+                                                         preview_texels)
+    if scene_depth is not None:
+        items = draw_items.with_scene_depth(items, scene_depth)
+    march = with_seed_offset(scene_volumes.march_settings(scene, step_world, viewport, setting), scene)
+    return items, march, step_world
 
 
 def choose_quality(depsgraph, view, projection, width, height):

@@ -6,21 +6,17 @@ GPU caches, the TF model and ``render.draw_items``.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.camera import as_matrix
 from ..core.choices import EVALUATED_MODES
-from ..io import tf_json
 from ..render import draw_items
 from ..render.params import MarchSettings
-from . import clip_objects, objects, session, tf_tree
-
-
-class SceneVolumeError(RuntimeError):
-    """A VolRay object cannot be drawn; the message names the object and the fix."""
+from . import clip_objects, objects, scene_mixture, session
+from .scene_sources import SceneVolumeError, read_source, settings_tf
+from .scene_sources import default_tf as _default_tf
 
 
 @dataclass(frozen=True)
@@ -45,40 +41,13 @@ def volray_objects(depsgraph):
             yield obj, as_matrix(instance.matrix_world)
 
 
-def _default_tf(volume, key=None):
-    """Grayscale ramp over the data's 0.5-99.5 % range (computed once per data key)."""
-    from ..core import transfer_function, windowing
-
-    def make():
-        lo, hi = windowing.data_range(volume.array, percentiles=(0.5, 99.5))
-        return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
-
-    return make() if key is None else session.current().resources.cached("default_tf", key, make)
-
-
 def object_tf(obj, volume, key=None):
     """The object's TF: its node tree if set, else its JSON if set, else the default over the data's robust range.
 
     A tree that became invalid renders with the last TF it evaluated to (its nodes show the
     message); one that was never valid is an error.
     """
-
-    tree = obj.volray.tf_tree
-    if tree is not None:
-        tf, error = tf_tree.tree_tf_or_last_valid(tree)
-        if tf is None:
-            raise SceneVolumeError(f"{obj.name}: its VolRay transfer-function tree {tree.name!r} is invalid "
-                                   f"({error}); fix the node it names")
-        return tf
-    text = obj.volray.tf_json
-    if not text:
-        return _default_tf(volume, key)
-    try:
-        # Parsed once per distinct text, not at every redraw (the TF object memoises its hash too).
-        return session.current().resources.cached("tf_json", text, lambda: tf_json.from_json(text))
-    except ValueError as exc:
-        raise SceneVolumeError(f"{obj.name}: its VolRay transfer function is invalid ({exc}); "
-                               "reset it from a preset") from exc
+    return settings_tf(obj.volray, obj.name, lambda: _default_tf(volume.array, key))
 
 
 @dataclass
@@ -90,14 +59,8 @@ class SceneVolume:
     key: tuple
     volume: object
     world_voxel: float
-
-
-def _scene_frame() -> int:
-    """The frame being drawn: the context scene's (render() and the viewport run with it set)."""
-    import bpy
-
-    scene = getattr(bpy.context, "scene", None)
-    return int(scene.frame_current) if scene is not None else 1
+    frame: int | None = None  # the frame read (a sequence's channels read the same one)
+    preview: object = None  # a coarse viewport level: a pyramid level drawn instead (render.preparation.PreviewLevel)
 
 
 def load_object(obj, matrix_world, frame: int | None = None) -> SceneVolume:
@@ -105,32 +68,12 @@ def load_object(obj, matrix_world, frame: int | None = None) -> SceneVolume:
 
     ``frame`` defaults to the context scene's current frame.
     """
-    import bpy
-
     settings = obj.volray
     if not settings.source_path:
         raise SceneVolumeError(f"{obj.name}: no VolRay source file is set; import a volume or set its path")
-    try:
-        options = json.loads(settings.read_options or "{}")
-    except json.JSONDecodeError as exc:
-        raise SceneVolumeError(f"{obj.name}: read options are not valid JSON ({exc})") from exc
-    # A linked object's relative path is relative to its library's .blend, not to this file.
-    library = getattr(getattr(obj, "original", obj), "library", None)
-    path = bpy.path.abspath(settings.source_path, library=library)
-    if getattr(settings, "use_sequence", False):
-        from ..io.sequence_frames import frame_file
-
-        try:
-            path = frame_file(path, _scene_frame() if frame is None else frame, settings.frame_offset,
-                              settings.frame_mode)
-        except ValueError as exc:
-            raise SceneVolumeError(f"{obj.name}: cannot follow the sequence {path!r}: {exc}; fix the object's "
-                                   "VolRay source path or its frame settings") from exc
-    try:
-        key, volume = session.current().resources.data_cache.get(path, options)
-    except (OSError, ValueError) as exc:
-        raise SceneVolumeError(f"{obj.name}: cannot read {path!r}: {exc}") from exc
-    return SceneVolume(obj, matrix_world, key, volume, world_voxel_length(matrix_world, volume.index_to_object))
+    key, volume = read_source(obj, settings.source_path, settings.read_options, frame)
+    return SceneVolume(obj, matrix_world, key, volume, world_voxel_length(matrix_world, volume.index_to_object),
+                       frame)
 
 
 def object_features(obj_settings, render_settings, tf=None) -> tuple:
@@ -144,6 +87,8 @@ def object_features(obj_settings, render_settings, tf=None) -> tuple:
         features.append("gradient_opacity")
     if render_settings.preintegrated:
         features.append("preintegrated")
+    if getattr(render_settings, "exact_filter", False):
+        features.append("exact_filter")
     if render_settings.skipping:
         features.append("skipping")
         if render_settings.proxy_start:
@@ -156,32 +101,52 @@ def object_features(obj_settings, render_settings, tf=None) -> tuple:
 def _draw_items(sv: SceneVolume, render_settings, step_world: float, view, projection, clipping=None) -> list:
     state = session.current()
     settings = sv.obj.volray
-    tf = object_tf(sv.obj, sv.volume, sv.key)
     limits = draw_items.Limits(render_settings.max_texture_size, render_settings.gpu_memory_mb * (1 << 20))
+    # A pyramid level: the same box, fewer voxels. The TF stays baked for the data's voxel (an opacity per voxel
+    # means per data voxel), so a level looks like the data, only coarser.
+    array, key, voxel_size = sv.volume.array, sv.key, sv.world_voxel
+    if sv.preview is not None:
+        array, key = sv.preview.array, sv.preview.key
+    if scene_mixture.uses_mixture(settings):
+        mix = scene_mixture.resolve_mixture(sv, state.scene_warnings)
+        if mix.single_channel() is None:  # several channels or a label map: one mixture item
+            return scene_mixture.mixture_draw_items(sv, mix, render_settings, step_world, clipping, limits)
+        array, key, tf = mix.single_channel()  # one channel drawn: every scalar feature stays available
+    else:
+        tf = object_tf(sv.obj, sv.volume, sv.key)
     return draw_items.prepare_items(
-        sv.volume.array, sv.matrix_world @ sv.volume.texture_to_object, tf, step_world=step_world,
-        voxel_size=sv.world_voxel, mode=settings.mode, features=object_features(settings, render_settings, tf),
-        isovalue=objects.isovalue_of(sv.obj), data_key=sv.key, view=view, projection=projection, limits=limits,
+        array, sv.matrix_world @ sv.volume.texture_to_object, tf, step_world=step_world,
+        voxel_size=voxel_size, mode=settings.mode, features=object_features(settings, render_settings, tf),
+        isovalue=objects.isovalue_of(sv.obj), data_key=key, view=view, projection=projection, limits=limits,
         resources=state.resources, warnings=state.scene_warnings, name=sv.obj.name, clipping=clipping)
 
 
-def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None, setting=None):
+def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None, setting=None,
+                       preview_texels: int | None = None):
     """Draw items for every visible VolRay object plus the world step for the scene.
 
     The step is ``step_voxels`` times the smallest world voxel length over the volumes, so
     every volume is sampled at least that finely. ``view`` and ``projection`` order the bricks
     of volumes too large for one texture. The draw's warnings go to the session's ``scene_warnings``.
-    ``setting`` (a ``core.quality.QualitySetting``) overrides the scene's pre-integration (max-error renders).
+    ``setting`` (a ``core.quality.QualitySetting``) overrides the scene's pre-integration and filter (max-error
+    renders). ``preview_texels`` (a coarse viewport level): a scalar volume with more voxels is drawn from its
+    stored pyramid level with at most that many, where one is cached (``render.preparation.preview_level``).
     """
     state = session.current()
     state.scene_warnings.clear()
     state.resources.begin_draw()
     frame = depsgraph.scene.frame_current  # the evaluated scene's frame, also in batch and farm renders
     volumes = [load_object(obj, matrix_world, frame) for obj, matrix_world in volray_objects(depsgraph)]
+    level = int(getattr(depsgraph.scene.volray, "render_level", 1))
+    if level > 1:  # the user's resolution for final renders (and so the settled viewport)
+        volumes = [_at_level(sv, level, state.resources, state.scene_warnings) for sv in volumes]
+    if preview_texels:
+        volumes = [sv if sv.preview is not None else _with_preview(sv, preview_texels, state.resources)
+                   for sv in volumes]
     step_world = step_voxels * min(sv.world_voxel for sv in volumes) if volumes else 1.0
     render_settings = depsgraph.scene.volray
     if setting is not None:
-        render_settings = _WithPreintegration(render_settings, setting.preintegrated)
+        render_settings = _WithQuality(render_settings, setting)
     view = np.eye(4) if view is None else view
     projection = np.eye(4) if projection is None else projection
     items = []
@@ -192,11 +157,41 @@ def collect_draw_items(depsgraph, step_voxels: float, view=None, projection=None
     return items, step_world
 
 
-class _WithPreintegration:
-    """The scene's render settings with another pre-integration flag (read-only; nothing is written back)."""
+def _at_level(sv: SceneVolume, factor: int, resources, warnings) -> SceneVolume:
+    """``sv`` drawn from its pyramid level ``factor`` (built and stored once if it is not), or, where it cannot
+    be, from the data with a warning."""
+    from ..render import preparation
 
-    def __init__(self, settings, preintegrated: bool):
-        self._settings, self.preintegrated = settings, bool(preintegrated)
+    if scene_mixture.uses_mixture(sv.obj.volray) or sv.obj.volray.mode != "composite":
+        warnings.append(f"{sv.obj.name}: Render Level {factor}x is for composite volumes; drawn at full resolution")
+        return sv
+    if factor not in preparation.ensure_pyramid(sv.key, sv.volume.array, resources, sv.obj.name):
+        warnings.append(f"{sv.obj.name}: no {factor}x pyramid level (the data is too small, or not read from a "
+                        "file); drawn at full resolution")
+        return sv
+    return _with_preview(sv, max(1, sv.volume.array.size // factor ** 3), resources)
+
+
+def _with_preview(sv: SceneVolume, max_texels: int, resources) -> SceneVolume:
+    """``sv`` drawn from its cached pyramid level of at most ``max_texels`` voxels, where it has one."""
+    from dataclasses import replace
+
+    from ..render import preparation
+
+    if scene_mixture.uses_mixture(sv.obj.volray) or sv.obj.volray.mode != "composite":
+        return sv  # pyramids average one scalar field: what composite previews (MIP would need max levels)
+    level = preparation.preview_level(sv.key, sv.volume.array.shape, max_texels, resources)
+    return sv if level is None else replace(sv, preview=level)
+
+
+class _WithQuality:
+    """The scene's render settings with a quality setting's pre-integration and filter (read-only; nothing is
+    written back)."""
+
+    def __init__(self, settings, setting):
+        self._settings = settings
+        self.preintegrated = bool(setting.preintegrated)
+        self.exact_filter = bool(getattr(setting, "exact_filter", False))
 
     def __getattr__(self, name):
         return getattr(self._settings, name)

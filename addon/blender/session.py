@@ -14,7 +14,13 @@ found it. What it holds:
 * ``tf_evaluations``: the TF node trees' evaluation cache and counters;
 * ``histograms``: histograms of volume files, computed by operators and shown by panels;
 * ``pictures``: the preview icons of the sidebar's histogram picture;
-* ``handlers``: the ``bpy.app.handlers`` entries, draw handlers and command-line commands VolRay added.
+* ``handlers``: the ``bpy.app.handlers`` entries, draw handlers and command-line commands VolRay added;
+* ``changes``: what the depsgraph updates changed (data, TF, settings, camera, ...) and a revision number the
+  viewport's refinement restarts on;
+* ``refinements``: the progressive-refinement state of each viewport region (``core.progressive``);
+* ``meshes``: the mesh pass's batches and targets (``render.mesh_pass.MeshCache``), per thread as ``frames``
+  (:meth:`Session.mesh_cache`), and ``mesh_frames``, the triangles read from each mesh object, by object and
+  revision.
 
 Other modules import this one and never the other way round: it is the bottom of the blender layer.
 """
@@ -26,10 +32,32 @@ from dataclasses import dataclass, field
 
 import bpy
 
+from ..core.progressive import Refinement
+from ..render.mesh_pass import MeshCache
 from ..render.raycast import FrameCache
 from ..render.resource_cache import ResourceCache
 
-__all__ = ["Session", "LastRender", "TreeEvaluations", "HistogramPictures", "Handlers", "current"]
+__all__ = ["Session", "LastRender", "TreeEvaluations", "HistogramPictures", "Handlers", "ChangeLog", "current"]
+
+
+class ChangeLog:
+    """What depsgraph updates changed, by kind, and a revision that grows with every relevant update.
+
+    Kinds: ``data`` (a VolRay object's source or read options, a mesh's geometry), ``transform`` (an object
+    moved), ``tf`` (a transfer-function node tree), ``settings`` (scene or object VolRay settings), ``camera``,
+    ``material``, ``other``.
+    """
+
+    def __init__(self):
+        self.revision = 0
+        self.counts: dict = {}
+
+    def record(self, kind: str) -> None:
+        self.revision += 1
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+
+    def clear(self) -> None:
+        self.counts.clear()
 
 
 @dataclass
@@ -176,6 +204,10 @@ class Session:
         self.histograms: dict = {}  # (absolute path, read options JSON) -> windowing.Histogram
         self.pictures = HistogramPictures()
         self.handlers = Handlers()
+        self.changes = ChangeLog()
+        self.refinements: dict = {}
+        self.meshes = {"main": MeshCache(), "job": MeshCache()}
+        self.mesh_frames: dict = {}
         self.is_open = False
         self._on_exit_pre = _exit_handler(self)
 
@@ -218,6 +250,23 @@ class Session:
         self.tf_evaluations.clear()
         self.histograms.clear()
         self.scene_warnings.clear()
+        self.refinements.clear()
+        for cache in self.meshes.values():
+            cache.clear()
+        self.mesh_frames.clear()
+
+    def mesh_cache(self) -> MeshCache:
+        """The mesh pass's cache of the calling thread (batches are drawn in that thread's GPU context)."""
+        import threading
+
+        return self.meshes["main" if threading.current_thread() is threading.main_thread() else "job"]
+
+    def refinement(self, key) -> Refinement:
+        """The progressive-refinement state of one viewport region (``key``: the region's pointer)."""
+        state = self.refinements.get(key)
+        if state is None:
+            state = self.refinements[key] = Refinement()
+        return state
 
 
 def _on_load_pre(*_args):
@@ -231,6 +280,8 @@ def _exit_handler(session: Session):
     def _on_exit_pre(*_args):
         session.resources.release_at_exit()
         for cache in session.frames.values():
+            cache.clear()
+        for cache in session.meshes.values():
             cache.clear()
 
     return _on_exit_pre

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "AUTO_WINDOWS", "BYTE_ORDERS", "CLIP_KEEP", "Choice", "DTYPES", "ENGINES", "FRAME_MODES", "NONFINITE_FILLS",
-    "EVALUATED_MODES", "EVALUATIONS", "OBJECT_FRAME_MODES",
+    "EVALUATED_MODES", "EVALUATIONS", "LABEL_BOUNDARIES", "MIXTURE_MODES", "OBJECT_FRAME_MODES",
     "REF_UNITS", "RENDER_MODES", "TF_PRESETS", "WINDOW_MODES", "by_id", "enum_items", "ids",
 ]
 
@@ -67,6 +67,15 @@ RENDER_MODES = (
 
 #: How MIP, MinIP, average and the isosurface evaluate the field along a ray (the shader feature 'sampled' is
 #: the second).
+#: Resolutions a final render draws composite volumes at (issue 20): the data, or a level of its pyramid; the id is
+#: the level's factor.
+RENDER_LEVELS = (
+    Choice("1", "Full", "The data itself"),
+    Choice("2", "1/2", "Every 2 x 2 x 2 voxels averaged"),
+    Choice("4", "1/4", "Every 4 x 4 x 4 voxels averaged"),
+    Choice("8", "1/8", "Every 8 x 8 x 8 voxels averaged"),
+)
+
 EVALUATIONS = (
     Choice("exact", "Exact per Cell",
            "The trilinear field itself in every voxel cell the ray crosses: its exact extremum (MIP, MinIP), "
@@ -77,6 +86,19 @@ EVALUATIONS = (
 )
 #: The render modes the evaluation applies to.
 EVALUATED_MODES = ("mip", "minip", "average", "iso")
+
+#: The render modes a multi-channel volume offers (the mixture's composite, and additive MIP / MinIP); a label map
+#: renders in composite only.
+MIXTURE_MODES = ("composite", "mip", "minip")
+
+#: How a label map is sampled (object panel, ``volray render --label-smooth``; docs/CONVENTIONS.md "Channels and
+#: label maps").
+LABEL_BOUNDARIES = (
+    Choice("nearest", "Nearest", "The label of the nearest voxel: blocky boundaries, exactly the file's voxels"),
+    Choice("smooth", "Smooth Boundary",
+           "The label whose interpolated indicator is largest: smooth boundaries that still show only the labels "
+           "on either side (never a label in between)"),
+)
 
 ENGINES = (
     Choice("gpu", "GPU", "The GLSL ray caster"),

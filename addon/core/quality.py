@@ -40,18 +40,21 @@ ORDER_RANGE = (0.5, 3.0)
 
 @dataclass(frozen=True)
 class QualitySetting:
-    """One way to march: the step in voxels, plain or pre-integrated compositing, the early-termination opacity."""
+    """One way to march: the step in voxels, plain or pre-integrated compositing, the early-termination opacity,
+    and whether the trilinear filter is the exact float32 one (``exact_filter``) instead of the hardware's."""
 
     step_voxels: float
     preintegrated: bool
     early_termination: float
+    exact_filter: bool = False
 
     @property
     def method(self) -> str:
         return "pre-integrated" if self.preintegrated else "plain"
 
     def describe(self) -> str:
-        return f"{self.method}, step {self.step_voxels:.4g} voxel, early termination {self.early_termination:.6g}"
+        return (f"{self.method}, step {self.step_voxels:.4g} voxel, early termination {self.early_termination:.6g}"
+                + (", exact filtering" if self.exact_filter else ""))
 
 
 @dataclass
@@ -61,12 +64,13 @@ class QualityChoice:
     target: float
     setting: QualitySetting
     estimate: float  # estimated max error of ``setting`` (step error on the probes plus early termination's bound)
-    certified: bool  # estimate <= target
+    certified: bool  # estimate <= target, and nothing found that the estimate cannot see (``trusted``)
     order: float  # observed convergence order of the chosen method
     probes: list = field(default_factory=list)  # dicts: method, step_voxels, seconds, samples, difference
     search_seconds: float = 0.0  # the probes (wall clock)
     check_seconds: float = 0.0  # the full frames drawn to certify the chosen one, beside it (ray casting)
     note: str = ""
+    trusted: bool = True  # False: the probes showed a bias no step estimate sees (the methods disagree)
 
     def describe(self) -> str:
         verdict = "certified" if self.certified else "NOT met"
@@ -80,6 +84,7 @@ class QualityChoice:
                 "max_error_certified": self.certified, "max_error_order": self.order,
                 "max_error_method": self.setting.method, "max_error_step_voxels": self.setting.step_voxels,
                 "max_error_early_termination": self.setting.early_termination,
+                "max_error_exact_filter": self.setting.exact_filter,
                 "max_error_probes": len(self.probes), "max_error_search_seconds": self.search_seconds,
                 "max_error_check_seconds": self.check_seconds,
                 "max_error_summary": self.describe()}
@@ -146,13 +151,13 @@ def _run_probe(probe, setting, log):
 
 
 def _search_method(probe, preintegrated, target_step_error, start_step, min_step, early_termination, max_probes,
-                   log) -> tuple:
+                   log, exact_filter=False) -> tuple:
     """Halve the step until the fitted error law gives a step for ``target_step_error``; returns (search, step,
     order), step None where the method cannot reach it above ``min_step`` within ``max_probes``."""
     search = _Search(preintegrated)
     step = start_step
     while len(search.steps) < max_probes and step >= min_step * (1 - 1e-9):
-        image, entry = _run_probe(probe, QualitySetting(step, preintegrated, early_termination), log)
+        image, entry = _run_probe(probe, QualitySetting(step, preintegrated, early_termination, exact_filter), log)
         if search.images:
             search.diffs.append(_max_diff(search.images[-1], image))
             entry["difference"] = search.diffs[-1]
@@ -182,7 +187,8 @@ def _predicted_seconds(search: _Search, step: float) -> float:
 
 
 def choose_quality(probe, target: float, *, methods=(False, True), start_step: float = 2.0,
-                   min_step: float = 0.001, safety: float = 0.8, max_probes: int = 12) -> QualityChoice:
+                   min_step: float = 0.001, safety: float = 0.8, max_probes: int = 12,
+                   check_filter: bool = True) -> QualityChoice:
     """The cheapest of ``methods`` (``preintegrated`` flags) whose fitted error law meets ``target`` on the probes.
 
     Parameters
@@ -196,6 +202,10 @@ def choose_quality(probe, target: float, *, methods=(False, True), start_step: f
         Share of the target given to the step error on the probes (the rest covers early termination,
         ``EARLY_TERMINATION_SHARE``, and the pixels the probes do not see, which ``certify_frame`` checks).
 
+    ``check_filter``: first compare the hardware trilinear filter with the exact one on a probe at 1 voxel; where
+    they differ by more than a quarter of the target (the hardware's 8-bit sub-texel weights, on steep data
+    through a steep TF: a bias no step removes), every probe and the choice use the exact filter.
+
     The cheapest is the one whose probes predict the least ray-casting time at its step (time per sample measured
     on this machine, in this run: a GPU and llvmpipe rank the methods differently). Returns a choice even where
     no method meets the target: ``certified`` is False and ``note`` says why.
@@ -207,15 +217,23 @@ def choose_quality(probe, target: float, *, methods=(False, True), start_step: f
     bias = 1.0 - early_termination
     step_budget = safety * target
     log: list = []
+    exact_filter, filter_note = (_filter_bias(probe, target, early_termination, log) if check_filter
+                                 else (False, ""))
     best = None  # (predicted seconds, QualityChoice)
     fallback = None
+    finest_probes = {}  # method -> (its finest probe image, that image's estimated error)
+    candidates = {}  # method -> (predicted seconds, QualityChoice) of the methods that met the budget
     for preintegrated in methods:
         search, step, order = _search_method(probe, preintegrated, step_budget, start_step, min_step,
-                                             early_termination, max_probes, log)
+                                             early_termination, max_probes, log, exact_filter)
+        if search.images:
+            own = _error_at(search.diffs[-1], order) / 2.0 ** order if search.diffs else 0.0
+            finest_probes[preintegrated] = (search.images[-1], own)
         if step is None:
             finest = search.steps[-1] if search.steps else min_step
             estimate = (_error_at(search.diffs[-1], order) if search.diffs else math.inf) + bias
-            candidate = QualityChoice(target, QualitySetting(finest, preintegrated, early_termination), estimate,
+            candidate = QualityChoice(target, QualitySetting(finest, preintegrated, early_termination, exact_filter),
+                                      estimate,
                                       False, order, note=f"the {'pre-integrated' if preintegrated else 'plain'} "
                                       f"march did not converge to {step_budget:.3g} by step {finest:.4g} voxel")
             if fallback is None or candidate.estimate < fallback.estimate:
@@ -223,13 +241,49 @@ def choose_quality(probe, target: float, *, methods=(False, True), start_step: f
             continue
         # the fitted law's error at the chosen step (C s^p through the last pair)
         fitted = _error_at(search.diffs[-1], order) * (step / search.steps[-2]) ** order if search.diffs else 0.0
-        choice = QualityChoice(target, QualitySetting(step, preintegrated, early_termination), fitted + bias,
+        choice = QualityChoice(target, QualitySetting(step, preintegrated, early_termination, exact_filter),
+                               fitted + bias,
                                fitted + bias <= target, order)
-        seconds = _predicted_seconds(search, step)
-        if best is None or seconds < best[0]:
-            best = (seconds, choice)
+        candidates[preintegrated] = (_predicted_seconds(search, step), choice)
+    if candidates:
+        best = min(candidates.values(), key=lambda entry: entry[0])
     chosen = best[1] if best is not None else fallback
+    disagreement = _methods_disagree(finest_probes, target)
+    if disagreement is not None:
+        # Both march the same integral and must converge to the same image; one has a bias the step does not
+        # remove (a table artefact). Plain midpoint sampling has no table of its own: trust it.
+        note = (f"plain and pre-integrated probes disagree by {disagreement:.3g} at their finest steps (more than "
+                "their error estimates)")
+        if False in candidates:
+            chosen = replace(candidates[False][1], note=note + ": plain chosen")
+        else:
+            chosen = replace(chosen, certified=False, trusted=False,
+                             note=note + "; plain did not converge, so neither can be trusted")
+    if filter_note:
+        chosen = replace(chosen, note=f"{filter_note}; {chosen.note}" if chosen.note else filter_note)
     return replace(chosen, probes=log, search_seconds=time.perf_counter() - start)
+
+
+def _filter_bias(probe, target: float, early_termination: float, log) -> tuple:
+    """``(use the exact filter, note)`` from one plain probe at 1 voxel with each filter."""
+    hardware, _entry = _run_probe(probe, QualitySetting(1.0, False, early_termination, False), log)
+    exact, entry = _run_probe(probe, QualitySetting(1.0, False, early_termination, True), log)
+    difference = _max_diff(hardware, exact)
+    entry["difference"] = difference
+    if difference > 0.25 * target:
+        return True, (f"the hardware filter's 8-bit weights change the image by {difference:.3g}: exact "
+                      "filtering")
+    return False, ""
+
+
+def _methods_disagree(finest: dict, target: float):
+    """The max difference of the two methods' finest probes where it exceeds both their estimated errors plus a
+    quarter of the target (a bias of one of them), else None."""
+    if len(finest) < 2:
+        return None
+    (image_a, error_a), (image_b, error_b) = finest[False], finest[True]
+    difference = _max_diff(image_a, image_b)
+    return difference if difference > error_a + error_b + 0.25 * target else None
 
 
 def _richardson(difference: float, ratio: float, order: float) -> float:
@@ -237,7 +291,7 @@ def _richardson(difference: float, ratio: float, order: float) -> float:
     return difference / (ratio ** order - 1.0)
 
 
-def certify_frame(render, choice: QualityChoice, max_retries: int = 2):
+def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step: float = 0.001):
     """Render the chosen setting at full size and certify it on every pixel; returns ``(result, choice)``.
 
     ``render(setting)`` draws the whole frame (``.color``). The frame at step ``s`` is compared with one at ``2 s``
@@ -259,11 +313,13 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2):
         # at most half the step: the previous frame is then the coarse one of a pair at least 2x apart (a closer
         # pair divides its difference by r^p - 1, near zero, and amplifies the sign changes of the error)
         factor = float(np.clip(0.9 * (budget / step_error) ** (1.0 / order), 0.25, 0.5))
+        if setting.step_voxels * factor < min_step:  # no finer step is taken: the estimate stands, not met
+            break
         setting = replace(setting, step_voxels=setting.step_voxels * factor)
         check_seconds += float(getattr(result, "seconds", 0.0))
         coarse, result, ratio = result, render(setting), 1.0 / factor
     estimate = step_error + bias
     note = choice.note if estimate <= target else (choice.note + "; " if choice.note else "") + (
         f"the full frame's estimate {estimate:.3g} is over the target after {max_retries} refinements")
-    return result, replace(choice, setting=setting, estimate=estimate, certified=estimate <= target, note=note,
-                           check_seconds=check_seconds)
+    return result, replace(choice, setting=setting, estimate=estimate, certified=estimate <= target and choice.trusted,
+                           note=note, check_seconds=check_seconds)

@@ -271,7 +271,7 @@ class _Rays:
         return self.o_tex[ray][(..., *extra, slice(None))] + t[..., None] * self.d_tex[ray][(..., *extra, slice(None))]
 
 
-def _texture_rays(origins, dirs, texture_to_world, clipping=None):
+def _texture_rays(origins, dirs, texture_to_world, clipping=None, ray_end=None):
     """Texture-space rays and their interval in the box, cut by the clip planes and crop box as the shader cuts it
     (``core.clipping``): the clipped-away parts are outside the interval, so nothing there is integrated."""
     o_tex, d_tex = world_rays_to_texture(origins, dirs, texture_to_world)
@@ -279,6 +279,10 @@ def _texture_rays(origins, dirs, texture_to_world, clipping=None):
     if clipping is not None and clipping.active:
         planes, box = texture_cuts(clipping, texture_to_world)
         t_start, t_end, hit = clip_interval(o_tex, d_tex, t_start, t_end, planes, box)
+        t_start, t_end = np.where(hit, t_start, 0.0), np.where(hit, t_end, 0.0)
+    if ray_end is not None:  # opaque geometry where the rays end (the final render's meshes), world distance
+        t_end = np.minimum(t_end, ray_end)
+        hit = hit & (t_end > t_start)
         t_start, t_end = np.where(hit, t_start, 0.0), np.where(hit, t_end, 0.0)
     return o_tex, d_tex, t_start, t_end, hit
 
@@ -872,7 +876,7 @@ def _settings(settings, overrides):
 
 
 def render_rays_reference(array, texture_to_world, classify, origins, dirs, settings=None, clipping=None,
-                          **overrides):
+                          ray_end=None, **overrides):
     """Converged float64 render of arbitrary world rays (``origins``, unit ``dirs``: ``[..., 3]``).
 
     Parameters
@@ -889,6 +893,8 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     settings : ReferenceSettings, optional
     clipping : core.clipping.Clipping, optional
         World-space clip planes and crop box: each ray's interval is cut to them, as on the GPU.
+    ray_end : array_like, shape (...), optional
+        World distance at which each ray ends (opaque geometry; ``inf``: none), as the GPU's scene depth.
     **overrides
         Fields of ``ReferenceSettings`` to replace (``mode="mip"``, ``tolerance=1e-9`` ...).
 
@@ -920,6 +926,7 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     dirs = np.asarray(dirs, dtype=np.float64)
     shape = origins.shape[:-1]
     flat_origins, flat_dirs = origins.reshape(-1, 3), dirs.reshape(-1, 3)
+    flat_ends = None if ray_end is None else np.broadcast_to(np.asarray(ray_end, np.float64), shape).reshape(-1)
     out = np.zeros((len(flat_origins), 4))
     scalar = np.full(len(flat_origins), np.nan if settings.mode != "composite" else 0.0)
     if settings.mode == "iso":
@@ -933,7 +940,7 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     for b0 in range(0, len(flat_origins), _RAY_BLOCK):  # rays in blocks: working memory independent of their number
         block = slice(b0, b0 + _RAY_BLOCK)
         o_tex, d_tex, t_start, t_end, hit = _texture_rays(flat_origins[block], flat_dirs[block], texture_to_world,
-                                                          clipping)
+                                                          clipping, None if flat_ends is None else flat_ends[block])
         info.rays_hit += int(hit.sum())
         hit_index = np.nonzero(hit)[0]
         for c0 in range(0, len(hit_index), chunk):
@@ -963,10 +970,11 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
 
 
 def render_reference(array, texture_to_world, classify, view, projection, width, height, settings=None, clipping=None,
-                     **overrides):
+                     ray_end=None, **overrides):
     """Converged float64 reference image ``[height, width, 4]`` (row 0 = bottom) and its ``RenderInfo``.
 
-    Rays per CONVENTIONS.md (``camera.pixel_rays``); everything else as ``render_rays_reference``.
+    Rays per CONVENTIONS.md (``camera.pixel_rays``); everything else as ``render_rays_reference`` (``ray_end``:
+    ``[height, width]`` world distances).
 
     Examples
     --------
@@ -983,7 +991,8 @@ def render_reference(array, texture_to_world, classify, view, projection, width,
     for r0 in range(0, int(height), band):  # rows in bands: the rays of a large image are never all held
         rows = slice(r0, min(r0 + band, int(height)))
         origins, dirs = pixel_rays(view, projection, width, height, rows=rows)
-        rgba, part = render_rays_reference(array, texture_to_world, classify, origins, dirs, settings, clipping)
+        ends = None if ray_end is None else np.asarray(ray_end, np.float64)[rows]
+        rgba, part = render_rays_reference(array, texture_to_world, classify, origins, dirs, settings, clipping, ends)
         if image is None:
             image = np.zeros((int(height), int(width), 4))
         image[rows] = rgba

@@ -257,7 +257,32 @@ def _minus_offset(block: np.ndarray, offset: int) -> np.ndarray:
     return (block.astype(np.int64) - np.int64(offset)).astype(np.float64)
 
 
-def staging_float32(array: np.ndarray, plan: StoragePlan, chunk_voxels: int = CHUNK_VOXELS) -> np.ndarray:
+def _staging_table(dtype: np.dtype, plan: StoragePlan) -> np.ndarray:
+    """The staged value of every 8- or 16-bit integer, indexed by its bits read as unsigned (the same formula
+    as the chunked path, so a look-up gives identical floats, in one pass instead of four)."""
+    bits = np.arange(1 << (8 * dtype.itemsize), dtype=f"u{dtype.itemsize}").view(dtype)
+    if plan.int_offset is not None:
+        return (_minus_offset(bits, plan.int_offset) * (1.0 / plan.scale)).astype(np.float32)
+    return ((bits.astype(np.float64) - plan.offset) * (1.0 / plan.scale)).astype(np.float32)
+
+
+def _stage_small_integers(flat: np.ndarray, plan: StoragePlan, out: np.ndarray, chunk_voxels: int) -> None:
+    """8- and 16-bit integers: ``(v - offset) / scale`` in float32 where both are float32 values (``v - offset``
+    is then exact and the quotient correctly rounded, so it never exceeds 1), else a look-up table."""
+    scale32, offset32 = np.float32(plan.scale), np.float32(plan.offset)
+    if float(scale32) == plan.scale and float(offset32) == plan.offset:
+        for start in range(0, flat.size, chunk_voxels):
+            part = out[start : start + chunk_voxels]
+            np.subtract(flat[start : start + chunk_voxels], offset32, out=part, dtype=np.float32)
+            np.divide(part, scale32, out=part)
+        return
+    table, bits = _staging_table(flat.dtype, plan), flat.view(f"u{flat.dtype.itemsize}")
+    for start in range(0, flat.size, chunk_voxels):  # take() makes intp indices: one chunk's worth at a time
+        np.take(table, bits[start : start + chunk_voxels], out=out[start : start + chunk_voxels], mode="clip")
+
+
+def staging_float32(array: np.ndarray, plan: StoragePlan, chunk_voxels: int = CHUNK_VOXELS,
+                    out: np.ndarray | None = None) -> np.ndarray:
     """Float32 copy in the stored units, filled in chunks so no float64 copy of the volume exists.
 
     ``gpu.types.GPUTexture`` accepts only FLOAT buffers, whatever the texture format, so this
@@ -271,7 +296,10 @@ def staging_float32(array: np.ndarray, plan: StoragePlan, chunk_voxels: int = CH
     [0.0, 1.0]
     """
     flat = np.ascontiguousarray(array).reshape(-1)
-    out = np.empty(flat.size, dtype=np.float32)
+    out = np.empty(flat.size, dtype=np.float32) if out is None else out.reshape(-1)
+    if flat.dtype.kind in "biu" and flat.dtype.itemsize <= 2:  # ``out`` may be a GPU buffer's memory
+        _stage_small_integers(flat, plan, out, chunk_voxels)
+        return out
     inv_scale = 1.0 / plan.scale
     whole = plan.int_offset is not None and flat.dtype.kind in "biu"
     with np.errstate(over="ignore", invalid="ignore"):

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .streaming import release_pages
+
 __all__ = [
     "Histogram",
     "data_range",
@@ -151,7 +153,9 @@ def _subsample(array, max_samples, seed):
         raise ValueError(f"max_samples must be >= 1 or None, got {max_samples!r}")
     rng = np.random.default_rng(seed)
     flat_index = np.sort(rng.integers(0, a.size, size=int(max_samples)))
-    return a[np.unravel_index(flat_index, a.shape)]
+    sample = a[np.unravel_index(flat_index, a.shape)]
+    release_pages(a)  # the sample touched most pages of a memory-mapped file: hand them back
+    return sample
 
 
 def _finite_values(sample):

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from ..core.volume import VolumeData
 
-__all__ = ["LoadedVolume"]
+__all__ = ["LoadedVolume", "channel_notes", "split_channels"]
 
 
 @dataclass
@@ -56,3 +58,31 @@ class LoadedVolume(VolumeData):
     """
 
     metadata: dict = field(default_factory=dict)
+    #: The 2nd, 3rd, ... channels of a multi-component file (each the shape of ``array``, which is the first):
+    #: ``all_channels`` gives them in order. Empty for a scalar file.
+    channels: tuple = ()
+
+    @property
+    def all_channels(self) -> tuple:
+        return (self.array, *self.channels)
+
+
+def split_channels(block: np.ndarray, axis: int, source: str) -> tuple:
+    """The channels of an interleaved block (``axis``: the component axis of the numpy array), each C-contiguous,
+    or a ``VolumeReadError`` for more than ``core.channels.MAX_CHANNELS``."""
+    from ..core.channels import MAX_CHANNELS
+    from .errors import VolumeReadError
+
+    count = block.shape[axis]
+    if count > MAX_CHANNELS:
+        raise VolumeReadError(f"{source}: {count} components per voxel; VolRay shows at most {MAX_CHANNELS} channels "
+                              "of one volume (extract the ones you need)")
+    return tuple(np.ascontiguousarray(np.take(block, c, axis=axis)) for c in range(count))
+
+
+def channel_notes(parts) -> dict:
+    """The ``notes`` metadata of a multi-component read: how many channels, and that ``array`` is the first."""
+    if len(parts) < 2:
+        return {}
+    return {"notes": (f"{len(parts)} channels per voxel; the volume is channel 1, the others are in "
+                      "LoadedVolume.channels",)}

@@ -2,7 +2,8 @@
 
 Supported tags (case-insensitive): ``ObjectType`` (Image), ``NDims`` 3 (or 4 with a size-1 last axis),
 ``DimSize``, ``ElementType`` (``MET_UCHAR MET_CHAR MET_USHORT MET_SHORT MET_UINT MET_INT MET_FLOAT
-MET_DOUBLE``), ``ElementNumberOfChannels`` 1, ``ElementSpacing`` (else ``ElementSize``), ``Offset`` /
+MET_DOUBLE``), ``ElementNumberOfChannels`` 1 to 4 (interleaved components:
+``LoadedVolume.channels``), ``ElementSpacing`` (else ``ElementSize``), ``Offset`` /
 ``Origin`` / ``Position``, ``TransformMatrix`` / ``Orientation`` / ``Rotation``, ``ElementByteOrderMSB`` /
 ``BinaryDataByteOrderMSB``, ``BinaryData``, ``CompressedData`` (zlib, streamed; ``CompressedDataSize`` is
 checked when given), ``HeaderSize`` (``-1``: the data are the last bytes of the file) and ``ElementDataFile``
@@ -25,12 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.channels import MAX_CHANNELS
 from ..core.volume import index_to_object_matrix
 from .binary import decode_header_line as _decode_line
 from .binary import numpy_dtype, open_for_reading, read_block
 from .data_paths import check_data_file, resolve_data_file
 from .errors import VolumeReadError
-from .loaded import LoadedVolume
+from .loaded import LoadedVolume, channel_notes, split_channels
 
 __all__ = ["parse_mhd_header", "read_mha", "read_mhd"]
 
@@ -190,8 +192,10 @@ def read_mhd(path, mmap: bool = True) -> LoadedVolume:
             raise _error(path, tags, "dimsize", "a 4D image needs a last axis of size 1 (time series unsupported)")
         sizes = sizes[:3]
     channels = _numbers(path, tags, "elementnumberofchannels", 1, int)
-    if channels is not None and channels[0] != 1:
-        raise _error(path, tags, "elementnumberofchannels", "multi-channel images are not supported; extract one")
+    channels = channels[0] if channels is not None else 1
+    if not 1 <= channels <= MAX_CHANNELS:
+        raise _error(path, tags, "elementnumberofchannels",
+                     f"{channels} channels; VolRay shows 1 to {MAX_CHANNELS} channels of one volume")
 
     element = tags["elementtype"][2].upper()
     if element not in _ELEMENT_TYPES:
@@ -236,7 +240,7 @@ def read_mhd(path, mmap: bool = True) -> LoadedVolume:
     if header_size < -1:
         raise _error(path, tags, "headersize", "HeaderSize must be >= 0, or -1 for data at the end of the file")
     compressed = _flag(path, tags, "compresseddata", False)
-    shape_zyx = tuple(sizes[::-1])
+    shape_zyx = (sizes[2], sizes[1], sizes[0] * channels)  # components interleaved per voxel: x runs C times longer
     if compressed:
         if header_size == -1:
             raise _error(path, tags, "headersize", "'HeaderSize = -1' is not possible with compressed data")
@@ -255,11 +259,14 @@ def read_mhd(path, mmap: bool = True) -> LoadedVolume:
             data_path, dtype, shape_zyx, offset=start + max(header_size, 0), mmap=mmap, data_at_end=header_size == -1
         )
     space = tags.get("anatomicalorientation", (0, "", None))[2]
+    parts = (split_channels(array.reshape(*sizes[::-1], channels), 3, str(path)) if channels > 1 else (array,))
     return LoadedVolume(
-        array=array,
+        array=parts[0],
+        channels=parts[1:],
         index_to_object=index_to_object,
         source=str(path),
-        metadata={"format": "metaimage", "data_file": str(data_path), "space": space, "compressed": compressed},
+        metadata={"format": "metaimage", "data_file": str(data_path), "space": space, "compressed": compressed,
+                  **channel_notes(parts)},
     )
 
 

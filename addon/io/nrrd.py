@@ -31,7 +31,7 @@ from .binary import decode_header_line as _decode_line
 from .binary import numpy_dtype, offset_after_lines, open_for_reading, read_block
 from .data_paths import check_data_file, resolve_data_file
 from .errors import VolumeReadError
-from .loaded import LoadedVolume
+from .loaded import LoadedVolume, channel_notes, split_channels
 
 __all__ = ["NrrdHeader", "parse_nrrd_header", "read_nhdr", "read_nrrd"]
 
@@ -289,16 +289,14 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
             raise header.error("spacings", f"needs {len(sizes)} entries (one per axis), found {len(spacings)}")
 
     axes = list(range(len(sizes)))
+    all_sizes, channel_axis = list(sizes), None
     if len(sizes) == 4:
         singles = [a for a in axes if sizes[a] == 1]
-        if not singles:
-            raise header.error(
-                "sizes",
-                f"a 4D volume ({sizes}) needs one axis of size 1; multi-channel and time data are not "
-                "supported (extract one channel or frame first)",
-            )
-        # Prefer the size-1 axis that has no space direction: that is the non-spatial one.
-        dropped = next((a for a in singles if directions is not None and directions[a] is None), singles[0])
+        if singles:
+            # Prefer the size-1 axis that has no space direction: that is the non-spatial one.
+            dropped = next((a for a in singles if directions is not None and directions[a] is None), singles[0])
+        else:
+            dropped = channel_axis = _component_axis(header, sizes, directions)
         axes.remove(dropped)
     sizes = [sizes[a] for a in axes]
 
@@ -369,6 +367,10 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
         raise header.error("byte skip", "'byte skip: -1' works only with 'encoding: raw'")
     start = offset_after_lines(data_path, start, line_skip)
     shape_zyx = tuple(sizes[::-1])
+    if channel_axis is not None:  # the component axis is the fastest (interleaved) or the slowest (planar)
+        count = all_sizes[channel_axis]
+        shape_zyx = (shape_zyx[0], shape_zyx[1], shape_zyx[2] * count) if channel_axis == 0 else (
+            shape_zyx[0] * count, shape_zyx[1], shape_zyx[2])
 
     if encoding == "ascii":
         array = _read_ascii(header, data_path, start, byte_skip, dtype, shape_zyx)
@@ -378,8 +380,13 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
         )
     else:
         array = read_block(data_path, dtype, shape_zyx, offset=start, compression=encoding, skip_decompressed=byte_skip)
+    parts = (array,)
+    if channel_axis is not None:
+        block = array.reshape(all_sizes[::-1])  # numpy axis 3 - a is NRRD axis a
+        parts = split_channels(block, 3 - channel_axis, str(path))
     return LoadedVolume(
-        array=array,
+        array=parts[0],
+        channels=parts[1:],
         index_to_object=index_to_object,
         source=str(path),
         metadata={
@@ -389,11 +396,39 @@ def read_nhdr(path, mmap: bool = True) -> LoadedVolume:
             "encoding": encoding_name,
             "nrrd_fields": dict(header.fields),
             "nrrd_keys": dict(header.keys),
+            **channel_notes(parts),
         },
     )
 
 
 read_nrrd = read_nhdr  # attached and detached headers go through the same parse
+
+#: NRRD kinds of an axis that runs over the components of one voxel, not over space.
+_COMPONENT_KINDS = ("vector", "covariant-vector", "normal", "list", "point", "stub", "scalar", "complex", "2-vector",
+                    "3-color", "rgb-color", "hsv-color", "xyz-color", "4-color", "rgba-color", "3-vector",
+                    "3-gradient", "3-normal", "4-vector", "quaternion")
+
+
+def _component_axis(header: NrrdHeader, sizes, directions) -> int:
+    """The axis of a 4D volume that holds each voxel's components (channels): the one whose ``kinds`` entry is not
+    spatial or whose space direction is ``none``; it must be the first or the last axis."""
+    kinds = header.get("kinds", "").lower().split()
+    candidates = [a for a, k in enumerate(kinds) if k in _COMPONENT_KINDS] if len(kinds) == 4 else []
+    if not candidates and directions is not None:
+        candidates = [a for a in range(4) if directions[a] is None]
+    if len(candidates) != 1:
+        raise header.error("sizes", f"a 4D volume ({sizes}) needs one component axis (its 'kinds' entry 'vector', "
+                                    "'list', 'RGB-color', ..., or its space direction 'none') or one axis of size 1; "
+                                    "time series are not supported (extract one frame first)")
+    axis = candidates[0]
+    from ..core.channels import MAX_CHANNELS
+
+    if sizes[axis] > MAX_CHANNELS:
+        raise header.error("sizes", f"{sizes[axis]} components per voxel; VolRay shows at most {MAX_CHANNELS} "
+                                    "channels of one volume (extract the ones you need)")
+    if axis not in (0, 3):
+        raise header.error("sizes", f"the component axis must be the first or the last axis, found axis {axis}")
+    return axis
 
 
 def _read_ascii(header, data_path: Path, start: int, byte_skip: int, dtype, shape_zyx) -> np.ndarray:

@@ -24,7 +24,7 @@ from ..core import choices
 from ..core.choices import ids
 from .errors import VolumeReadError
 
-__all__ = ["FRAME_MODES", "Sequence", "find_sequence", "frame_path"]
+__all__ = ["map_frame", "FRAME_MODES", "Sequence", "find_sequence", "frame_path"]
 
 FRAME_MODES = ids(choices.FRAME_MODES)
 
@@ -184,17 +184,28 @@ def frame_path(seq: Sequence, frame: int, mode: str = "extend") -> Path | None:
     ...
     volray.addon.io.errors.VolumeReadError: frame 4 of f##.vdb is missing (the files have frames 1-5, 4 frames)...
     """
+    number = map_frame(seq.frames, frame, mode, seq.pattern)
+    return None if number is None else seq.path(number)
+
+
+def map_frame(frames, frame: int, mode: str = "extend", name: str = "the sequence") -> int | None:
+    """The number among ``frames`` (sorted frame numbers) shown at ``frame``, by ``mode`` (see ``frame_path``);
+    None in ``'clip'`` mode outside them. Also maps the time points of one 4D file (``frames = 1 .. N``).
+
+    >>> [map_frame((1, 2, 3), f, m) for f, m in ((0, "extend"), (5, "repeat"), (4, "ping_pong"), (7, "clip"))]
+    [1, 2, 2, None]
+    """
     mode = str(mode).lower()
     if mode not in FRAME_MODES:
         raise ValueError(f"unknown frame mode {mode!r}; known: {', '.join(FRAME_MODES)}")
-    if not seq.frames:
-        raise VolumeReadError(f"{seq.pattern}: the sequence has no frames")
+    if not frames:
+        raise VolumeReadError(f"{name}: the sequence has no frames")
     frame = int(frame)
-    first, last = seq.first, seq.last
+    first, last = frames[0], frames[-1]
     span = last - first + 1
-    if mode == "error" and frame not in seq.frames:
+    if mode == "error" and frame not in frames:
         raise VolumeReadError(
-            f"frame {frame} of {seq.pattern} is missing (the files have frames {first}-{last}, {len(seq)} frames); "
+            f"frame {frame} of {name} is missing (the files have frames {first}-{last}, {len(frames)} frames); "
             "choose another frame mode to hold or wrap"
         )
     if not first <= frame <= last:
@@ -209,4 +220,4 @@ def frame_path(seq: Sequence, frame: int, mode: str = "extend") -> Path | None:
         else:
             frame = min(max(frame, first), last)
     # Hold the nearest earlier frame across gaps.
-    return seq.path(seq.frames[bisect.bisect_right(seq.frames, frame) - 1])
+    return frames[bisect.bisect_right(frames, frame) - 1]

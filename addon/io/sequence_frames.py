@@ -17,9 +17,14 @@ from pathlib import Path
 
 from ..core.choices import OBJECT_FRAME_MODES, ids
 from .errors import VolumeReadError
-from .sequence import Sequence, find_sequence, frame_path
+from .sequence import Sequence, find_sequence, frame_path, map_frame
 
-__all__ = ["FRAME_MODES", "blender_volume_sequence", "frame_file", "from_blender_volume", "sequence_of"]
+__all__ = ["FRAME_MODES", "TIME_SERIES_OPTION", "blender_volume_sequence", "frame_file", "frame_time_index",
+           "from_blender_volume", "sequence_of"]
+
+#: Read option of an object that follows the time points of one 4D file (NIfTI, TIFF) instead of numbered files:
+#: the reader never sees it; the frame picks ``time_index`` (:func:`frame_time_index`).
+TIME_SERIES_OPTION = "time_series"
 
 #: Frame modes an object can use (``'clip'``, which shows nothing outside the files, needs the renderer to skip
 #: an object, which it cannot yet; :func:`from_blender_volume` maps Blender's CLIP to ``'extend'`` and says so).
@@ -55,6 +60,18 @@ def sequence_of(path_or_pattern) -> Sequence:
             _found.clear()
         _found[key] = seq
     return seq
+
+
+def frame_time_index(time_points: int, scene_frame: int, frame_offset: int = 0, mode: str = "extend") -> int:
+    """The time point (0-based) of a 4D file drawn at ``scene_frame``: time point ``k`` is frame ``k + 1``, shifted
+    by ``frame_offset`` and mapped like a sequence's files (hold the ends, repeat, ping-pong, or fail).
+
+    >>> [frame_time_index(3, f) for f in (0, 1, 3, 9)], frame_time_index(3, 4, mode="repeat")
+    ([0, 0, 2, 2], 0)
+    """
+    number = map_frame(tuple(range(1, int(time_points) + 1)), int(scene_frame) + int(frame_offset), mode,
+                       f"the file's {int(time_points)} time points")
+    return 0 if number is None else number - 1
 
 
 def frame_file(path_or_pattern, scene_frame: int, frame_offset: int = 0, mode: str = "extend") -> str:

@@ -13,7 +13,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import textures
+from ..core.streaming import STAGING_BYTES
+from . import preparation, textures
 from .resource_cache import Resources, Uncached
 from .textures import GpuLut, GpuVolume
 
@@ -53,6 +54,8 @@ class DrawItem:
     upload: object = None  # bricks over the memory budget: called to upload just before drawing
     proxy_triangles: np.ndarray = None  # with proxy_start: faces around visible cells, texture coords
     clipping: object = None  # with clipping: core.clipping.Clipping, world space
+    channels: tuple = ()  # with channels2 .. 4: (GpuVolume, GpuLut) of channels 1 .. 3 (render/mixture.py)
+    labels: object = None  # with labels: render.mixture.GpuLabels
 
 
 def with_scene_depth(items, depth_texture):
@@ -109,6 +112,7 @@ class Limits:
     max_texture_size: int = 1 << 30
     budget_bytes: int | None = None
     stream: bool = False
+    staging_bytes: int = STAGING_BYTES  # the float32 copy of one upload; more voxels than / 4: bricks (composite)
 
 
 def prepare_items(array, texture_to_world, tf, *, step_world: float, voxel_size: float, mode="composite",
@@ -153,7 +157,8 @@ def _add_skipping(item, array, lut, tf_key, data_key, resources):
     from ..core.skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
 
     cell = MACRO_CELL
-    grid = resources.cached("macro_grid", (data_key, cell), lambda: build_macro_grid(array, cell))
+    grid = resources.cached("macro_grid", (data_key, cell), lambda: build_macro_grid(array, cell) if data_key is None
+                            else preparation.prepared(array, data_key, resources).macro_grid)
     occ = resources.cached("occupancy", (data_key, tf_key, cell), lambda: occupancy(grid, lut.table[:, 3],
                                                                                    lut.domain))
     item.occupancy = resources.cached("occupancy_gpu", (data_key, tf_key, cell),
@@ -171,7 +176,8 @@ def _place_volume(array, item, data_key, step_voxels, view, projection, limits: 
     plan = _storage_plan(array, data_key, resources, warnings, name)
     nbytes = array.size * plan.bytes_per_voxel
     fits_budget = budget is None or nbytes <= budget
-    if max(array.shape) <= limit and fits_budget:
+    fits_staging = array.size * 4 <= limits.staging_bytes or item.mode != "composite"  # others: one texture
+    if max(array.shape) <= limit and fits_budget and fits_staging:
         item.volume = resources.gpu_volume(data_key, array, plan)
         return [item]
     if item.mode != "composite":
@@ -185,7 +191,8 @@ def _storage_plan(array, data_key, resources, warnings, name):
     from ..core.texture_formats import plan_for_array
 
     plan = (plan_for_array(array) if data_key is None
-            else resources.cached("storage_plan", data_key, lambda: plan_for_array(array)))
+            else resources.cached("storage_plan", data_key,
+                                  lambda: preparation.prepared(array, data_key, resources, name).plan))
     if plan.note and warnings is not None:
         warnings.append(f"{name}: {plan.note}")
     return plan
@@ -216,8 +223,9 @@ def _bricked(array, item, data_key, step_voxels, view, projection, limits: Limit
     limit, budget = limits.max_texture_size, limits.budget_bytes
     overlap = brick_overlap(step_voxels)
     resident = fits_budget and not limits.stream
-    bricks = plan_bricks(array.shape, plan.bytes_per_voxel, limit,
-                         None if fits_budget else budget, overlap)
+    # Each brick's voxels fit the staging copy and, over the GPU budget, the budget (one brick resident).
+    cap = min(limits.staging_bytes // 4, (1 << 62) if fits_budget else budget // plan.bytes_per_voxel)
+    bricks = plan_bricks(array.shape, 1, limit, cap, overlap)
     view = np.eye(4) if view is None else view
     projection = np.eye(4) if projection is None else projection
     keys = brick_order_keys(bricks, camera_index_position(view, projection, item.texture_to_world, array.shape))
@@ -229,10 +237,9 @@ def _bricked(array, item, data_key, step_voxels, view, projection, limits: Limit
                        sort_key=(distance, key))
         block = array[brick.slices()]
         if resident:
-            part.volume = resources.gpu_volume((data_key, "brick", limit, overlap, n), np.ascontiguousarray(block),
-                                               plan)
+            part.volume = resources.gpu_volume((data_key, "brick", limit, overlap, n, cap), block, plan)
         else:  # over the budget: uploaded just before it is drawn, dropped after
-            part.volume, part.upload = None, (lambda b=block: textures.upload_volume(np.ascontiguousarray(b), plan))
+            part.volume, part.upload = None, (lambda b=block: textures.upload_volume(b, plan))
         items.append(part)
     return items
 

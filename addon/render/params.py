@@ -45,6 +45,8 @@ class VolrayParams(ctypes.Structure):
         ("brick_hi", Vec4),
         ("clip_planes", Vec4 * MAX_CLIP_PLANES),
         ("clip_box", Mat4),
+        ("channel_maps", Vec4 * 4),
+        ("label_map", Vec4),
     ]
 
 
@@ -83,7 +85,8 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
                 march: MarchSettings, macro_cell=(8, 8, 8), gradient_floor=0.0, preint_size=0,
                 occupied_bounds=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), gradient_max=1.0, volume_size=(1, 1, 1),
                 brick_map=((1.0, 1.0, 1.0), (0.0, 0.0, 0.0)),
-                brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), clipping=None) -> VolrayParams:
+                brick_box=((0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), clipping=None, channel_maps=(),
+                label_map=(1.0, 0.0, 1.0)) -> VolrayParams:
     """Fill the uniform block for one volume and one camera (all inputs float64).
 
     ``value_map`` is ``(scale, offset)`` from stored texel to data units; ``lut_domain`` is
@@ -92,7 +95,8 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     shader never sees subnormal, huge or offset values (docs/CONVENTIONS.md, "Storage"). The LUT width is floored
     so a zero-width window is a step. ``clipping`` (``core.clipping.Clipping``, world space) is mapped to texture
     space here, as the reference maps it (``core.clipping.texture_cuts``); the shader reads it with the 'clipping'
-    feature only.
+    feature only. ``channel_maps``: ``(value_map, lut_domain, lut_size)`` of channels 1 .. 3 (each converted to its own
+    stored units like channel 0's); ``label_map``: ``(scale, offset, rows)``, table row = stored * scale + offset.
     """
     if march.step_world <= 0 or not np.isfinite(march.step_world):
         raise ValueError(f"step must be a positive finite world length, got {march.step_world}")
@@ -125,4 +129,14 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     planes, box = texture_cuts(clipping, texture_to_world)
     p.clip_planes = (Vec4 * MAX_CLIP_PLANES)(*(_vec4(plane) for plane in planes))
     p.clip_box = _mat4(box)
+    maps = [_vec4(())] + [_vec4(_channel_map(*m)) for m in channel_maps]
+    p.channel_maps = (Vec4 * 4)(*(maps + [_vec4(())] * (4 - len(maps))))
+    p.label_map = _vec4(label_map)
     return p
+
+
+def _channel_map(value_map, lut_domain, lut_size):
+    """A channel's window in its own stored units (as channel 0's ``lut_map``): lo, 1 / width (floored), size."""
+    scale, offset = float(value_map[0]), float(value_map[1])
+    lo, hi = ((float(v) - offset) / scale for v in lut_domain)
+    return lo, 1.0 / max(hi - lo, 1e-30 * max(1.0, abs(lo), abs(hi))), float(lut_size)

@@ -28,7 +28,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .draw_items import DrawItem, camera_distance
+from .mixture import bind_mixture_samplers, mixture_params
 from .params import MarchSettings, pack_params
+from .readback import read_color
 from .textures import buffer_to_array
 
 __all__ = ["FrameCache", "FrameResult", "draw_item", "render_frame"]
@@ -80,6 +82,7 @@ def _bind_samplers(shader, item: DrawItem, proxy) -> None:
         shader.uniform_sampler("gradient_tx", item.gradient_table)
     if proxy is not None:
         shader.uniform_sampler("proxy_tx", proxy)
+    bind_mixture_samplers(shader, item)
 
 
 #: Pixels of margin around a volume's projected box in its coverage polygon: far more than the float32
@@ -202,10 +205,11 @@ class FrameCache:
         self.max_sizes = max_sizes
         self.created = {"targets": 0, "clears": 0, "proxy_targets": 0, "uniform_buffers": 0, "uniform_updates": 0,
                         "params_packed": 0, "batches": 0, "coverage_batches": 0, "proxy_batches": 0,
-                        "read_buffers": 0}
+                        "read_buffers": 0, "accumulation": 0}
         self._targets: OrderedDict = OrderedDict()
         self._proxy_targets: OrderedDict = OrderedDict()
         self._read_buffers: OrderedDict = OrderedDict()
+        self._accumulation: OrderedDict = OrderedDict()
         self._uniforms: list = []  # per slot: (uniform buffer, key)
         self._coverage: list = []  # per slot: (key, shader, batch, partial)
         self._batches: dict = {}  # id(shader) -> (shader, batch)
@@ -230,6 +234,14 @@ class FrameCache:
 
         return self._sized(self._targets, "targets", width, height, lambda size: _Targets(
             gpu.types.GPUTexture(size, format="RGBA32F"), gpu.types.GPUTexture(size, format="RGBA32F")))
+
+    def accumulation(self, width: int, height: int, layer: int = 0):
+        """An RGBA32F texture frames are composited on, on the GPU: layer 0 for several volumes
+        (``render_frame_gpu``), layer 1 for volumes over meshes (``over_on_gpu``)."""
+        import gpu
+
+        return self._sized(self._accumulation, "accumulation", width, height, lambda size: (
+            gpu.types.GPUTexture(size, format="RGBA32F"), gpu.types.GPUTexture(size, format="RGBA32F")))[layer]
 
     def read_buffer(self, width: int, height: int):
         """``(buffer, view)``: a ``gpu.types.Buffer`` that read-backs of one size fill, and a numpy view of it
@@ -335,7 +347,8 @@ class FrameCache:
 
     def clear(self) -> None:
         """Let go of every GPU object (file load, unregister, exit)."""
-        for store in (self._targets, self._proxy_targets, self._read_buffers, self._batches, self._proxy_batches):
+        for store in (self._targets, self._proxy_targets, self._read_buffers, self._accumulation, self._batches,
+                      self._proxy_batches):
             store.clear()
         self._uniforms.clear()
         self._coverage.clear()
@@ -365,11 +378,32 @@ def draw_item(item: DrawItem, view, projection, width, height, march: MarchSetti
     added: ``prepare`` (uniform block, geometry, targets), ``clear``, ``draw`` (the draw call and the
     colour read-back, which waits for it), ``read_aux`` and ``copy`` (read-backs into numpy arrays).
     """
+    cache = FrameCache() if cache is None else cache
+    clock = _Clock(timings)
+    framebuffer, width, height = draw_item_on_gpu(item, view, projection, width, height, march, shader, cache, slot,
+                                                  clock)
+    with framebuffer.bind():
+        buffer, pixels = cache.read_buffer(width, height)
+        read_color(framebuffer, width, height, 0, data=buffer)  # waits for the draw
+        clock.lap("draw")
+        rgba = pixels.copy()
+        clock.lap("copy")
+        read_color(framebuffer, width, height, 1, data=buffer)
+        clock.lap("read_aux")
+        aux_px = pixels.copy()
+        clock.lap("copy")
+    return rgba, aux_px
+
+
+def draw_item_on_gpu(item: DrawItem, view, projection, width, height, march: MarchSettings, shader=None,
+                     cache: FrameCache | None = None, slot: int = 0, clock=None):
+    """Ray-cast one item into the cache's targets of this size and read nothing back; returns the framebuffer of
+    the targets (colour slot 0: linear premultiplied RGBA; slot 1: ray depth, samples, truncated) and the size."""
     import gpu
 
     from ... import gpu_shaders
 
-    clock = _Clock(timings)
+    clock = clock or _Clock(None)
     cache = FrameCache() if cache is None else cache
     shader = shader or gpu_shaders.get_shader(item.mode, item.features)
     _check_resources(item)
@@ -380,7 +414,8 @@ def draw_item(item: DrawItem, view, projection, width, height, march: MarchSetti
               "preint_size": item.preintegration.size if item.preintegration else 0,
               "occupied_bounds": item.occupied_bounds, "gradient_max": item.gradient_max,
               "volume_size": item.volume_size or item.volume.shape_zyx[::-1],
-              "brick_map": item.brick_map, "brick_box": item.brick_box, "clipping": item.clipping}
+              "brick_map": item.brick_map, "brick_box": item.brick_box, "clipping": item.clipping,
+              **mixture_params(item)}
     key = _frozen((args, kwargs))  # everything the block is packed from, so an unchanged key is an unchanged block
     ubo = cache.uniform_block(slot, key, lambda: pack_params(*args, **kwargs))
     proxy = _proxy_pass(item, view, projection, width, height, cache) if "proxy_start" in item.features else None
@@ -413,16 +448,7 @@ def draw_item(item: DrawItem, view, projection, width, height, march: MarchSetti
             shader.uniform_block("params", ubo)
             _bind_samplers(shader, item, proxy)
             batch.draw(shader)
-        buffer, pixels = cache.read_buffer(width, height)
-        framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT", data=buffer)  # waits for the draw
-        clock.lap("draw")
-        rgba = pixels.copy()
-        clock.lap("copy")
-        framebuffer.read_color(0, 0, width, height, 4, 1, "FLOAT", data=buffer)
-        clock.lap("read_aux")
-        aux_px = pixels.copy()
-        clock.lap("copy")
-    return rgba, aux_px
+    return framebuffer, width, height
 
 
 class _Targets:
@@ -530,3 +556,88 @@ def render_frame(items, view, projection, width: int, height: int, march: MarchS
     seconds = time.perf_counter() - start
     return FrameResult(color, depth, samples, truncated, seconds, {"compile_seconds": compile_seconds,
                                                                    "phase_seconds": phases})
+
+
+@dataclass
+class GPUFrame:
+    """A frame that stays on the GPU: ``color`` is an RGBA32F texture (linear premultiplied, row 0 at the bottom),
+    valid until the next frame of the same size is drawn with the same cache. ``seconds``: the CPU time to issue
+    it (the GPU runs on; nothing waits for it)."""
+
+    color: object
+    width: int
+    height: int
+    seconds: float
+    stats: dict = field(default_factory=dict)
+
+
+def render_frame_gpu(items, view, projection, width: int, height: int, march: MarchSettings,
+                     cache: FrameCache | None = None) -> GPUFrame:
+    """``render_frame`` for the viewport: the same draws, composited on the GPU, nothing read back.
+
+    One volume: its colour target is the frame. Several: each is drawn, then copied far to near onto an
+    accumulation texture with premultiplied "over" blending, the same front-to-back composite as ``render_frame``.
+    """
+    import gpu
+
+    from ... import gpu_shaders
+
+    cache = FrameCache() if cache is None else cache
+    compile_start = time.perf_counter()
+    for item in items:
+        gpu_shaders.get_shader(item.mode, item.features)
+    compile_seconds = time.perf_counter() - compile_start
+    start = time.perf_counter()
+    ordered = sorted(items, key=lambda it: it.sort_key or (camera_distance(it, view), 0))
+    if not ordered:
+        color = cache.accumulation(width, height)
+        color.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
+    elif len(ordered) == 1 and ordered[0].volume is not None:
+        draw_item_on_gpu(ordered[0], view, projection, width, height, march, cache=cache)
+        color = cache.targets(width, height).color
+    else:
+        color = _composite_on_gpu(ordered, view, projection, width, height, march, cache, gpu, gpu_shaders)
+    return GPUFrame(color, int(width), int(height), time.perf_counter() - start,
+                    {"compile_seconds": compile_seconds, "volumes": len(ordered)})
+
+
+def _composite_on_gpu(ordered, view, projection, width, height, march, cache, gpu, gpu_shaders):
+    accumulation = cache.accumulation(width, height)
+    accumulation.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
+    blit = gpu_shaders.get_blit_shader()
+    target = gpu.types.GPUFrameBuffer(color_slots=(accumulation,))
+    for slot in reversed(range(len(ordered))):  # far to near: "over" each nearer volume
+        item = ordered[slot]
+        lazy = item.volume is None and item.upload is not None
+        if lazy:  # over the GPU memory budget: one brick resident at a time
+            item = replace(item, volume=item.upload())
+        draw_item_on_gpu(item, view, projection, width, height, march, cache=cache, slot=slot)
+        with target.bind():
+            gpu.state.viewport_set(0, 0, width, height)
+            gpu.state.blend_set("ALPHA_PREMULT")
+            blit.bind()
+            blit.uniform_sampler("frame_tx", cache.targets(width, height).color)
+            cache.batch(blit).draw(blit)
+            gpu.state.blend_set("NONE")
+    return accumulation
+
+
+def over_on_gpu(front, back, width: int, height: int, cache: FrameCache):
+    """``front`` over ``back`` (premultiplied RGBA textures of one size) into a texture of the cache, on the GPU:
+    a Rendered viewport's volumes over the scene's meshes."""
+    import gpu
+
+    from ... import gpu_shaders
+
+    out = cache.accumulation(width, height, layer=1)
+    blit = gpu_shaders.get_blit_shader()
+    target = gpu.types.GPUFrameBuffer(color_slots=(out,))
+    with target.bind():
+        gpu.state.viewport_set(0, 0, width, height)
+        blit.bind()
+        for texture, blend in ((back, "NONE"), (front, "ALPHA_PREMULT")):
+            gpu.state.blend_set(blend)
+            blit.uniform_sampler("frame_tx", texture)
+            cache.batch(blit).draw(blit)
+        gpu.state.blend_set("NONE")
+    return out

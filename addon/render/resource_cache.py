@@ -41,6 +41,10 @@ class Resources:
     def cached(self, kind: str, key, factory):
         raise NotImplementedError
 
+    def peek(self, kind: str, key):
+        """The resource of ``kind`` and ``key`` if it is held, else None (nothing is built)."""
+        return None
+
     def begin_draw(self) -> None:
         """Called once per frame or redraw before the volumes are gathered."""
 
@@ -196,6 +200,9 @@ class ResourceCache(Resources):
         else:
             self._tables.move_to_end(full_key)
         return entry
+
+    def peek(self, kind: str, key):
+        return self._tables.get((kind, key))
 
     def _count(self, kind: str):
         self.build_counts[kind] = self.build_counts.get(kind, 0) + 1

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.streaming import release_pages
 from ..core.texture_formats import StoragePlan, plan_for_array, staging_float32
 
 __all__ = ["GpuVolume", "GpuLut", "upload_volume", "upload_lut", "upload_preintegration", "upload_gradient_table",
@@ -58,14 +59,15 @@ class GpuLut:
 def upload_volume(array: np.ndarray, plan: StoragePlan | None = None) -> GpuVolume:
     """Upload at the values' precision (``core.texture_formats``: R8 / R16 / R32F, offset and scaled into the
     format); ``plan`` defaults to the array's own (one streaming pass over it). Bricks of one volume pass the
-    whole volume's plan. The float32 staging copy dies here."""
+    whole volume's plan. The float32 staging copy is written straight into the GPU buffer and dies here; a
+    memory-mapped ``array`` (a brick of a file) gives its pages back after the copy."""
     import gpu
 
     plan = plan_for_array(array) if plan is None else plan
     nz, ny, nx = array.shape
-    staging = staging_float32(array, plan)
-    buffer = gpu.types.Buffer("FLOAT", staging.size, staging)
-    del staging
+    buffer = gpu.types.Buffer("FLOAT", array.size)
+    staging_float32(array, plan, out=np.asarray(buffer))
+    release_pages(array)
     texture = gpu.types.GPUTexture((nx, ny, nz), format=plan.texture_format, data=buffer)
     del buffer
     _linear_clamped(texture)

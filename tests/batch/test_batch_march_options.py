@@ -93,3 +93,30 @@ def test_early_termination_is_honoured_and_recorded_with_its_bound(volume, tmp_p
     assert stopped.any() and cut["samples"].sum() < full["samples"].sum()
     lost = np.abs(np.stack([full[c] - cut[c] for c in "RGBA"])).max()
     assert lost <= (1.0 - threshold) + 1e-5, lost
+
+
+def test_cache_folder_holds_the_pyramid(volume, tmp_path):
+    """--cache-folder: the resolution pyramid of the rendered volume is written there, not beside the data."""
+    path, raw, _ = volume
+    cli(path, *raw, "--cache-folder", tmp_path / "pyramids", "--out", tmp_path / "f.exr")
+    stored = list((tmp_path / "pyramids").glob(f"{path.name}.*/pyramid.json"))
+    assert len(stored) == 1
+
+
+def test_a_pyramid_level_renders_like_the_reference_of_that_level(tmp_path):
+    """--level 2: the composite volume is drawn from its 2x pyramid level (the same box, the TF per data voxel),
+    and --engine reference renders that same level; the image is close to the full one, but not it."""
+    import gzip
+
+    path = tmp_path / "field.raw.gz"
+    with gzip.open(path, "wb") as f:
+        f.write((smooth_random_volume((40, 40, 40), seed=3) * 200).astype("<f4").tobytes())
+    common = ["--shape", "40,40,40", "--dtype", "f32", "--size", "24x20", "--no-jitter", "--step", "0.25",
+              "--cache-folder", tmp_path / "pyramids"]
+    cli(path, *common, "--out", tmp_path / "full.exr")
+    cli(path, *common, "--level", "2", "--out", tmp_path / "half.exr")
+    cli(path, *common, "--level", "2", "--engine", "reference", "--out", tmp_path / "half_ref.exr")
+    full, half, half_ref = (read_exr(tmp_path / n)[0]["A"] for n in ("full.exr", "half.exr", "half_ref.exr"))
+    assert read_exr(tmp_path / "half.exr")[1]["volray.render_level"] == "2"
+    assert np.abs(half - half_ref).max() < 8 / 255  # the same level, GPU and reference
+    assert 0 < np.abs(half - full).max() and np.abs(half - full).mean() < 0.05  # coarser, the same look

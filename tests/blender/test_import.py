@@ -537,6 +537,8 @@ def test_bad_input_operator_returns_cancelled(volray, tmp_path):
                          origin=(0, 0, 0), report=lambda level, text: reports.append((level, text)))
     op._paths = lambda: VOLRAY_OT_import_raw._paths(op)
     op._read_kwargs = lambda path: VOLRAY_OT_import_raw._read_kwargs(op, path)
+    op._import_kwargs = lambda path: VOLRAY_OT_import_raw._import_kwargs(op, path)
+    op._step = lambda context, job, seconds: VOLRAY_OT_import_raw._step(op, context, job, seconds)
     before = counts()
     assert VOLRAY_OT_import_raw.execute(op, bpy.context) == {"CANCELLED"}
     assert reports and reports[0][0] == {"ERROR"} and "expected 8*8*8*1 = 512 bytes" in reports[0][1]

@@ -77,12 +77,14 @@ def test_the_session_adds_each_handler_once_and_removes_them_all(volray):
         return counts["app"], counts["draw"]
 
     state = session.current()
+    # depsgraph updates: TF trees revalidate (tf_tree), the viewport's change log records (scene_changes)
     expected = {"load_pre": ["_on_load_pre"], "exit_pre": ["_on_exit_pre"],
-                "depsgraph_update_post": ["on_depsgraph_update"]}
+                "depsgraph_update_post": ["on_depsgraph_update", "record_scene_changes"]}
     expected = {event: expected[event] for event in events}
-    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (len(events), 1)
+    app_handlers = sum(len(names) for names in expected.values())
+    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (app_handlers, 1)
     state.open()  # opening an open session again adds nothing
-    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (len(events), 1)
+    assert volray_handlers() == expected and app_and_draw(state.handlers.counts()) == (app_handlers, 1)
     cli = state.handlers.counts()["cli"]
     state.handlers.add_cli_command("volray_session_test", lambda argv: 0)
     state.handlers.add_cli_command("volray_session_test", lambda argv: 0)

@@ -64,7 +64,7 @@ def test_an_unreachable_target_is_reported_not_met():
 def test_a_step_that_changes_nothing_takes_the_coarsest_start():
     probe, _true_error, calls = law(0.0, 2.0, 0.0, 2.0)
     choice = choose_quality(probe, 1e-3, methods=(False,))
-    assert choice.certified and choice.setting.step_voxels == 2.0 and len(calls) == 2
+    assert choice.certified and choice.setting.step_voxels == 2.0 and len(calls) == 2 + 2  # the filter check, two steps
 
 
 def test_stats_and_bad_targets():
@@ -103,3 +103,64 @@ def test_a_frame_that_cannot_meet_the_target_is_not_certified():
     choice = choose_quality(probe, 1e-3, methods=(False,))
     _result, certified = certify_frame(full, choice, max_retries=1)
     assert not certified.certified and "over the target" in certified.note
+
+
+def test_a_method_with_a_bias_the_step_does_not_remove_is_not_trusted():
+    """Pre-integration here converges fast but to an image off by 0.01 everywhere (a table artefact): the two
+    methods' finest probes disagree, so plain is chosen and the note says why."""
+    plain, _true_error, _calls = law(0.01, 2.0, 0.01, 2.0)
+
+    def probe(setting):
+        result = plain(setting)
+        if setting.preintegrated:
+            result.color = EXACT + 1e-6 * setting.step_voxels**2 * PATTERN + 0.01
+            result.seconds /= 100.0  # and it looks far cheaper
+        return result
+
+    choice = choose_quality(probe, 1e-3)
+    assert not choice.setting.preintegrated and "disagree" in choice.note and choice.certified
+
+
+def test_the_certificate_never_goes_below_the_smallest_step():
+    from volray.addon.core.quality import certify_frame
+
+    probe, _true_error, _calls = law(0.001, 2.0, 0.001, 2.0)
+    full, _true_error, calls = law(1.0, 1.0, 1.0, 1.0)
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    _result, certified = certify_frame(full, choice, max_retries=5, min_step=0.05)
+    assert all(setting.step_voxels >= 0.05 for setting in calls) and not certified.certified
+
+
+def test_a_hardware_filter_bias_switches_to_the_exact_filter():
+    """The hardware filter's image is off by 0.004 at every step (8-bit sub-texel weights): exact filtering."""
+    plain, true_error, calls = law(0.01, 2.0, 0.01, 2.0)
+
+    def probe(setting):
+        result = plain(setting)
+        if not setting.exact_filter:
+            result.color = result.color + 0.004
+        return result
+
+    choice = choose_quality(probe, 1e-3)
+    assert choice.setting.exact_filter and "exact filtering" in choice.note and choice.certified
+    assert all(setting.exact_filter for setting in calls[2:])  # every probe after the check
+    assert true_error(choice.setting) <= 1e-3
+    unbiased = choose_quality(law(0.01, 2.0, 0.01, 2.0)[0], 1e-3)
+    assert not unbiased.setting.exact_filter and not unbiased.note
+
+
+def test_disagreeing_methods_without_a_converged_plain_are_never_certified():
+    from volray.addon.core.quality import certify_frame
+
+    plain, _true_error, _calls = law(0.01, 2.0, 0.01, 2.0, floor=1e-3)  # plain never settles below its floor
+
+    def probe(setting):
+        result = plain(setting)
+        if setting.preintegrated:  # converges smoothly, to an image 0.01 off
+            result.color = EXACT + 1e-4 * setting.step_voxels**2 * PATTERN + 0.01
+        return result
+
+    choice = choose_quality(probe, 1e-3, min_step=0.01)
+    assert not choice.certified and not choice.trusted and "neither can be trusted" in choice.note
+    _result, final = certify_frame(probe, choice)
+    assert not final.certified  # the full frame's small step estimate does not make it trusted

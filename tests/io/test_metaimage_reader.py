@@ -135,7 +135,7 @@ def test_size_mismatch_names_both_counts(tmp_path):
         ("NDims = 3\nDimSize = 5 -3 2\nElementType = MET_FLOAT\nElementDataFile = d.raw\n", "every size must be >= 1"),
         ("NDims = 3\nDimSize = 5 3 two\nElementType = MET_FLOAT\nElementDataFile = d.raw\n",
          "line 2 'DimSize = 5 3 two': expected numbers"),
-        (BASIC + "ElementNumberOfChannels = 3\nElementDataFile = d.raw\n", "multi-channel"),
+        (BASIC + "ElementNumberOfChannels = 5\nElementDataFile = d.raw\n", "5 channels; VolRay shows 1 to 4"),
         (BASIC + "ElementSpacing = 1 0 1\nElementDataFile = d.raw\n", "spacing must be positive"),
         (BASIC + "TransformMatrix = 1 0 0 1 0 0 0 0 1\nElementDataFile = d.raw\n", "singular"),
         (BASIC + "ElementByteOrderMSB = Maybe\nElementDataFile = d.raw\n", "expected True or False"),

@@ -75,7 +75,7 @@ def test_4d_with_a_size_one_axis(tmp_path):
 
 def test_4d_without_a_size_one_axis_is_refused(tmp_path):
     body = "type: float\ndimension: 4\nsizes: 2 5 3 2\nendian: little\nencoding: raw\ndata file: d.raw\n"
-    with pytest.raises(VolumeReadError, match="line 4 'sizes: 2 5 3 2'.*multi-channel"):
+    with pytest.raises(VolumeReadError, match="line 4 'sizes: 2 5 3 2'.*one component axis"):
         nrrd.read_nhdr(_header(tmp_path, body, DATA * 2))
 
 

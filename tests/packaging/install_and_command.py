@@ -28,11 +28,9 @@ def _repository_paths(repo_root: Path) -> list:
     return inside
 
 
-def main(zip_path, repo_root, volume, out_exr):
-    repo_root = Path(repo_root).resolve()
-    summary = {"repository_on_path": _repository_paths(repo_root)}
-    import bpy
-
+def install_extension(bpy, zip_path):
+    """Install and enable the zip as Blender's extension tool does; returns ``(operator result, the command-line
+    commands it registered)`` (the bpy module cannot run ``blender -c``, so the test calls them itself)."""
     commands = {}
     register = bpy.utils.register_cli_command
 
@@ -46,6 +44,15 @@ def main(zip_path, repo_root, volume, out_exr):
                                                           enable_on_install=True)
     finally:
         bpy.utils.register_cli_command = register
+    return result, commands
+
+
+def main(zip_path, repo_root, volume, out_exr):
+    repo_root = Path(repo_root).resolve()
+    summary = {"repository_on_path": _repository_paths(repo_root)}
+    import bpy
+
+    result, commands = install_extension(bpy, zip_path)
     summary.update(install=sorted(result), commands=sorted(commands),
                    module_file=getattr(sys.modules.get(MODULE), "__file__", None))
     run = commands["volray"]

@@ -35,6 +35,17 @@ class OnlyTheExtensionsWheels:
         return spec
 
 
+def _sibling(name: str):
+    """A script of this folder, loaded by path (the script runs with -P: its folder is not on sys.path, so the
+    checkout cannot stand in for the installed extension)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name(f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def main(zip_path, out_dir, volumes):
     user = Path(os.environ["BLENDER_USER_RESOURCES"])
     finder = OnlyTheExtensionsWheels(user)
@@ -42,19 +53,7 @@ def main(zip_path, out_dir, volumes):
     summary = {"preloaded": [name for name in BUNDLED if name in sys.modules]}
     import bpy
 
-    commands = {}
-    register = bpy.utils.register_cli_command
-
-    def capture(name, fn):
-        commands[name] = fn
-        return register(name, fn)
-
-    bpy.utils.register_cli_command = capture
-    try:
-        result = bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default",
-                                                          enable_on_install=True)
-    finally:
-        bpy.utils.register_cli_command = register
+    result, commands = _sibling("install_and_command").install_extension(bpy, zip_path)
     summary["install"] = sorted(result)
     summary["module_file"] = getattr(sys.modules.get(MODULE), "__file__", None)
     importer = __import__(MODULE + ".addon.blender.importer", fromlist=["import_volume"])

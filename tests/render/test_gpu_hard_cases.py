@@ -291,3 +291,33 @@ def test_gradient_features_see_data_units_whatever_the_storage(volray):
     assert a.color[..., 3].max() > 0.2
     assert np.abs(a.color - plain.color).max() > 0.02  # the features do something
     assert np.abs(a.color - b.color).max() < 6e-3  # llvmpipe filters R8 in 8 bits: 1/255 of the range 0..10
+
+
+# -- the filter's precision -----------------------------------------------------------------------------------------
+
+
+def test_exact_filter_removes_the_hardware_filters_bias(volray):
+    """A 2x2x2 field of the integers 0..7 (stored R8, as the storage plan chooses for them) spanning the window
+    within one voxel, through a steep TF, at a fine step: the float64 replay of the GPU's own segments is the
+    answer. llvmpipe filters 8-bit textures with 8-bit sub-texel weights, off it by far more than float32; the
+    exact_filter feature (the shader's float32 filter) is not."""
+    from volray.addon.core.reference import render_stepped
+
+    array = np.arange(8, dtype=np.float32).reshape(2, 2, 2)
+    t2w = unit_box(array.shape)
+    tf = tf_over(0.0, 7.0, opacity=0.95)
+    cameras = _tiny_cameras(array.shape, seed=5)[:2]
+    step = 0.05
+    hardware = gpu_frames(array, t2w, tf, cameras, step_voxels=step, jitter=False)
+    exact = gpu_frames(array, t2w, tf, cameras, step_voxels=step, jitter=False, features=("exact_filter",))
+    lut = tf.bake(voxel_size=1.0)
+    hardware_error = exact_error = 0.0
+    for hw, ex, (view, proj) in zip(hardware, exact, cameras):
+        stepped, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step)
+        hardware_error = max(hardware_error, float(np.abs(hw.color - stepped).max()))
+        exact_error = max(exact_error, float(np.abs(ex.color - stepped).max()))
+    assert exact_error < 2e-4, exact_error
+    from volray import gpu_shaders
+
+    if run_on_gpu(gpu_shaders.hardware_filtering):  # Blender 5.0 filters in the shader anyway: both are exact
+        assert hardware_error > 10 * exact_error, (hardware_error, exact_error)

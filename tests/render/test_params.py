@@ -25,7 +25,7 @@ def test_struct_matches_glsl_members_and_size():
     members = glsl_members()
     assert [name for _t, name, _n in members] == [name for name, _c in VolrayParams._fields_]
     assert ctypes.sizeof(VolrayParams) == sum(STD140_SIZES[t] * int(n or 1) for t, _name, n in members)
-    assert dict((name, int(n)) for _t, name, n in members if n) == {"clip_planes": MAX_CLIP_PLANES}
+    assert dict((name, int(n)) for _t, name, n in members if n) == {"clip_planes": MAX_CLIP_PLANES, "channel_maps": 4}
     assert ctypes.sizeof(VolrayParams) % 16 == 0
 
 
