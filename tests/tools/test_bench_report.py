@@ -82,17 +82,13 @@ def test_at_peer_best_compares_at_the_peers_most_accurate_setting():
 
 
 def test_update_readme_rewrites_only_between_markers(tmp_path):
+    from tests.tools.test_bench_readme import tiny_results
     from tools.bench import report
 
     readme = tmp_path / "README.md"
     readme.write_text("intro\n<!-- bench-headline:start (x) -->\nold table\n<!-- bench-headline:end -->\noutro\n")
-    results = {"scenes": {"ct": {}}, "records": [
-        {"renderer": "volray", "scene": "ct", "time": {"median": 0.1}, "error": {"max_abs": 0.01}, "method": "x"},
-        {"renderer": "volray", "scene": "ct", "time": {"median": 0.3}, "error": {"max_abs": 0.002}, "method": "x"},
-        {"renderer": "vtk", "scene": "ct", "time": {"median": 0.9}, "error": {"max_abs": 0.005}, "method": "vtk"},
-    ]}
-    report.update_readme(results, readme, tmp_path, tmp_path)
+    report.update_readme(tiny_results(), readme, tmp_path, tmp_path)
     text = readme.read_text()
-    assert text.startswith("intro\n<!-- bench-headline:start (x) -->\n| scene | peer |")
+    assert text.startswith("intro\n<!-- bench-headline:start (x) -->\n**Quick run**")
     assert "old table" not in text and text.endswith("<!-- bench-headline:end -->\noutro\n")
-    assert "| ct | vtk |" in text
+    assert "| box | 8 | vtk |" in text

@@ -28,9 +28,10 @@ def _renderer(scene, view, proj):
     def render(setting, width, height):
         # One item per method, uploaded once, as the engine's resource cache keeps them (the step only sets
         # the march; it reaches the item for bricking, which these scenes do not need).
-        key = setting.preintegrated
+        key = (setting.preintegrated, setting.exact_filter)
         if key not in items:
-            features = ("preintegrated", "skipping") if setting.preintegrated else ("skipping",)
+            features = (("preintegrated",) if setting.preintegrated else ()) + ("skipping",) + (
+                ("exact_filter",) if setting.exact_filter else ())
             items[key] = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf,
                                                    step_world=scene.voxel_size, voxel_size=scene.voxel_size,
                                                    features=features)
@@ -68,6 +69,7 @@ def run_max_error(scene, reference, width, height, stride, runs, targets=TARGETS
             "renderer": "volray", "scene": scene.name, "method": "max_error", "family": "max_error",
             "target": target, "width": width, "height": height, "step_voxels": s.step_voxels,
             "settings": {"preintegrated": s.preintegrated, "early_termination": s.early_termination,
+                         "exact_filter": s.exact_filter,
                          "features": ["preintegrated", "skipping"] if s.preintegrated else ["skipping"],
                          "jitter": False, "probe_size": [probe_w, probe_h]},
             "estimate": choice.estimate, "certified": choice.certified, "order": choice.order,

@@ -69,10 +69,10 @@ def _lattice(image, stride):
 
 def run_scene(scene, reference, methods, width, height, runs, warmup, stride, log=print) -> list:
     """Time every method and step on the GPU and measure its error; returns result records."""
-    from volray.addon.core.metrics import image_error
     from volray.addon.render import draw_items, raycast, textures
     from volray.addon.render.params import MarchSettings
 
+    from .floors import bench_error
     from .pow_variant import pow_lut_table, render_pow_frame
 
     view, proj = scene_camera(scene, width, height)
@@ -124,6 +124,8 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                              "jitter": False, "mode": method.mode},
                 "step_voxels": step_voxels, "step_world": entry["step"], "width": width, "height": height,
                 "time": stats, "cpu_time": timing_stats(entry["cpu"]),
+                # A batch frame also uploads the volume and builds its tables: the whole-frame scope of the peers.
+                "frame_time": timing_stats([t + entry["setup_seconds"] for t in entry["times"]]),
                 "compile_seconds": first.stats.get("compile_seconds", 0.0), "first_frame_seconds": first.seconds,
                 "setup_seconds": entry["setup_seconds"], "samples": samples,
                 "samples_per_second": samples / stats["median"] if stats["median"] > 0 else None,
@@ -132,7 +134,7 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                 "error": None,
             }
             if method.mode != "fetch_only":
-                record["error"] = image_error(_lattice(result.color, stride), reference)
+                record["error"] = bench_error(_lattice(result.color, stride), reference)
             records.append(record)
             e = record["error"]
             log(f"  {scene.name:7s} {method.name:24s} step {step_voxels:5.3g}  {stats['median'] * 1e3:8.1f} ms  "

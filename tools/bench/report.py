@@ -380,6 +380,7 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
                                          *tail]) + " |")
     lines += ["", "'not reached': no measured setting of that renderer got the max error below the target. "
               "The last four columns compare at the peer's own best max error (equal error by construction).", ""]
+    lines += _claims_sections(results)
     equal = equal_error_rows(results)
     if equal:
         lines += ["## Equal error: max 8/255 and 4/255, RMSE 0.5/255", "",
@@ -458,9 +459,9 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
         for key, name in plots.get("pareto", {}).items():
             if key == scene or key.startswith(f"{scene}@"):
                 lines += [f"![Pareto {key}]({name})", ""]
-        lines += ["| renderer | size | method | step (voxel) | settings | time (ms) | samples | M samples/s | "
-                  "max abs | RMSE | PSNR | share > 0.5/255 |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        lines += ["| renderer | size | method | step (voxel) | settings | time (ms) | whole frame (ms) | samples | "
+                  "M samples/s | max abs | RMSE | p99 | PSNR | share > 0.5/255 |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in results["records"]:
             if r["scene"] != scene:
                 continue
@@ -469,8 +470,10 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
             sps = r.get("samples_per_second")
             lines.append(
                 f"| {r['renderer']} | {r.get('width')} | {r['method']} | {_fmt(r.get('step_voxels'))} | {settings} | "
-                f"{_ms(r['time']['median'])} | {_fmt(r.get('samples'))} | {_fmt(sps / 1e6 if sps else None)} | "
-                f"{_fmt(err.get('max_abs'))} | {_fmt(err.get('rmse'))} | {_fmt(err.get('psnr'))} | "
+                f"{_ms(r['time']['median'])} | {_ms((r.get('frame_time') or {}).get('median'))} | "
+                f"{_fmt(r.get('samples'))} | {_fmt(sps / 1e6 if sps else None)} | "
+                f"{_fmt(err.get('max_abs'))} | {_fmt(err.get('rmse'))} | {_fmt(err.get('p99'))} | "
+                f"{_fmt(err.get('psnr'))} | "
                 f"{_fmt(err.get('share_over'))} |")
         lines.append("")
     lines += ["## Peers: setup, model differences, failures", ""]
@@ -483,6 +486,30 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
         if key in plots:
             lines += [f"![{key}]({plots[key]})", ""]
     Path(path).write_text("\n".join(lines), encoding="utf-8")
+
+
+def _claims_sections(results: dict) -> list:
+    """report.md's peer validation (every setting on the closed-form scenes) and equal-error tables (two scopes)."""
+    from . import claims
+
+    lines = []
+    rows = claims.validation_rows(roundtrip(results))
+    if rows:
+        lines += ["## Peer validation: error against each peer's own floor (closed-form scenes)", "",
+                  "| scene | size | peer | setting | time (ms) | max abs | floor | ratio | RMSE | floor | ratio | "
+                  "p99 | floor | floor kind | within 2x |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in rows:
+            e, f, q = r["error"], r["floor"], r["ratios"]
+            lines.append(f"| {r['scene']} | {r['width']} | {r['peer']} | {r['method']}: {r['setting']} | "
+                         f"{_ms(r['time'])} | {_fmt(e['max_abs'])} | {_fmt(f['max_abs'])} | {_fmt(q['max_abs'])} | "
+                         f"{_fmt(e['rmse'])} | {_fmt(f['rmse'])} | {_fmt(q['rmse'])} | {_fmt(e['p99'])} | "
+                         f"{_fmt(f['p99'])} | {r['kind']} | {'yes' if r['within'] else 'no'} |")
+        lines.append("")
+    block = claims.readme_block_lines(roundtrip(results), json_path="results.json")
+    block = [x.replace("](docs/bench/", "](") for x in block[1:]]  # report.md sits beside the plots
+    lines += ["## Headline block (as written to the README)", "", *block, ""]
+    return lines
 
 
 README_START = "<!-- bench-headline:start"
@@ -550,16 +577,47 @@ def _replace_block(text: str, start_marker: str, end_marker: str, lines: list, r
     return text[:first_line_end] + "\n".join(lines) + "\n" + text[end:]
 
 
-def update_readme(results: dict, readme: Path, plot_dir: Path, docs_dir: Path) -> None:
-    """Rewrite the README's tables between their markers from this run, and copy what they cite to docs/.
+#: What the synthetic run's --update-readme keeps under docs/bench/ (with the plots report.md cites).
+RUN_RESULTS = "results.json"
 
-    * the headline table, from the synthetic scenes (and the CT Pareto plot to ``docs/pareto_ct.png``);
+
+def roundtrip(results: dict) -> dict:
+    """``results`` as a reader of its results.json sees them (non-finite floats as strings)."""
+    return json.loads(json.dumps(_jsonable(results)))
+
+
+def publish_run(results: dict, plot_dir: Path, bench_dir: Path) -> None:
+    """Copy the run's results.json, report.md, the plots report.md cites and the machine description to
+    ``bench_dir`` (plots of older runs lying in ``plot_dir`` stay behind)."""
+    import re
+    import shutil
+
+    bench_dir.mkdir(parents=True, exist_ok=True)
+    write_json(results, bench_dir / RUN_RESULTS)
+    (bench_dir / "machine.json").write_text(json.dumps(_jsonable(results["machine"]), indent=1), encoding="utf-8")
+    source = Path(plot_dir) / "report.md"
+    if not source.exists():
+        return
+    shutil.copyfile(source, bench_dir / "report.md")
+    for name in sorted(set(re.findall(r"\]\(([\w.-]+\.png)\)", source.read_text(encoding="utf-8")))):
+        if (Path(plot_dir) / name).exists():
+            shutil.copyfile(Path(plot_dir) / name, bench_dir / name)
+
+
+def update_readme(results: dict, readme: Path, plot_dir: Path, docs_dir: Path) -> None:
+    """Rewrite the README's benchmark blocks between their markers from this run, and copy what they cite.
+
+    * the headline block (``claims.readme_block_lines``: run, peer validation, equal-error table, every
+      figure of its prose), from the synthetic scenes, rendered from the run's results as stored; the run's
+      results.json, report.md, plots and machine description go to ``docs/bench/`` (``publish_run``);
     * the real-data block, from the real-data scenes (``REAL_SCENES``); the run's results.json goes to
       ``docs/bench/mri_results.json`` and its real-data Pareto plots beside it.
 
     A run without either leaves the other block as it is.
     """
     import shutil
+
+    from .claims import readme_block_lines
 
     text = readme.read_text(encoding="utf-8")
     rows = headline(results)
@@ -568,13 +626,13 @@ def update_readme(results: dict, readme: Path, plot_dir: Path, docs_dir: Path) -
     if not synthetic and not real:
         raise ValueError("the run has no peer measurements: no README table to write")
     if synthetic:
-        kept = {**results, "scenes": {k: v for k, v in results["scenes"].items() if k not in REAL_SCENES}}
-        text = _replace_block(text, README_START, README_END, readme_headline_lines(kept), readme)
+        stored = roundtrip(results)
+        text = _replace_block(text, README_START, README_END, readme_block_lines(stored), readme)
     if real:
         text = _replace_block(text, REAL_START, REAL_END, readme_real_data_lines(results), readme)
     readme.write_text(text, encoding="utf-8")
-    if synthetic and (plot_dir / "pareto_ct.png").exists():
-        shutil.copyfile(plot_dir / "pareto_ct.png", docs_dir / "pareto_ct.png")
+    if synthetic:
+        publish_run(results, plot_dir, docs_dir / "bench")
     if real:
         (docs_dir / "bench").mkdir(parents=True, exist_ok=True)
         write_json(results, docs_dir / "bench" / REAL_RESULTS)

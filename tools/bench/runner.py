@@ -25,7 +25,10 @@ def parse_args(argv):
     p.add_argument("--scenes", default="", help="comma-separated subset of scenes (default: all)")
     p.add_argument("--peers", default="cycles,eevee,vtk", help="comma-separated peers, or 'none'")
     p.add_argument("--peer-scenes", default="",
-                   help="scenes the peers render (default: ct, plus smoke in the full run)")
+                   help="scenes the peers render (default: box, ramp, ct, plus smoke in the full run)")
+    p.add_argument("--peer-sizes", default="",
+                   help="image sizes per peer, e.g. 'cycles=128,eevee=128' (default: every size; the Blender peers "
+                        "take minutes a frame at 512 on a CPU)")
     p.add_argument("--size", type=int, default=0, help="image width and height (default 128 quick, 512 full)")
     p.add_argument("--sizes", default="", help="comma-separated image sizes measured in one run (e.g. 128,512)")
     p.add_argument("--runs", type=int, default=0, help="timed runs per setting (default 3 quick, 5 full)")
@@ -72,6 +75,19 @@ def machine_info() -> dict:
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
 
 
+def peer_sizes(text: str, sizes) -> dict:
+    """``--peer-sizes`` as ``{peer: [sizes]}`` (peers not named render every size).
+
+    >>> peer_sizes("cycles=128,eevee=128", [128, 512])["cycles"]
+    [128]
+    """
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        peer, size = item.split("=")
+        out.setdefault(peer.strip(), []).append(int(size))
+    return {peer: [s for s in sizes if s in wanted] for peer, wanted in out.items()}
+
+
 def _sizes(args, quick) -> list:
     if args.sizes:
         return [int(v) for v in args.sizes.split(",") if v.strip()]
@@ -110,7 +126,7 @@ def main(argv=None) -> int:
     names = [s for s in (args.scenes.split(",") if args.scenes else DEFAULT_SCENES) if s]
     peer_names = [] if args.peers == "none" else [p for p in args.peers.split(",") if p]
     peer_scenes = [s for s in (args.peer_scenes.split(",") if args.peer_scenes else
-                               (["ct"] if quick else ["ct", "smoke"])) if s in names]
+                               (["box", "ramp", "ct"] if quick else ["box", "ramp", "ct", "smoke"])) if s in names]
     scenes = {n: make_scene(n, quick) for n in names}
 
     # 1. References (CPU, float64, cached), before any GPU work so timings are not disturbed.
@@ -163,25 +179,24 @@ def main(argv=None) -> int:
 
     # 3. Peers, each in its own process (isolated crashes, own timing and memory).
     peers = {}
-    from volray.addon.core.metrics import image_error
 
+    only = peer_sizes(args.peer_sizes, sizes)
     for peer in peer_names:
         peers[peer] = {"summary": "", "notes": []}
         for n in peer_scenes:
-            for size in sizes:
+            for size in only.get(peer, sizes):
                 log(f"peer {peer}: scene {n} at {size}x{size}")
                 folder = out / "peers" / (f"{size}x{size}" if len(sizes) > 1 else "")
                 recs, info = run_peer(peer, n, quick, size, size, runs, folder, log)
                 ref, _ = refs[n, size]
                 stride = stride_for(size)
                 for r in recs:
-                    img = r.pop("image_path", None)
-                    if img and Path(img).exists():
-                        image = np.load(img)
-                        r["error"] = image_error(image[::stride, ::stride], ref)
-                        e = r["error"]
+                    score_peer_record(r, scenes[n], ref, stride)
+                    e = r.get("error")
+                    if e:
                         log(f"  {peer:7s} {n:6s} {json.dumps(r['settings'])[:60]:60s} "
-                            f"{r['time']['median'] * 1e3:9.1f} ms max {e['max_abs']:.2e} rmse {e['rmse']:.2e}")
+                            f"{r['time']['median'] * 1e3:9.1f} ms max {e['max_abs']:.2e} rmse {e['rmse']:.2e} "
+                            f"floor {_sci(r['floor']['max_abs'])} / {_sci(r['floor']['rmse'])}")
                 records += recs
                 peers[peer]["summary"] = info.get("summary", peers[peer]["summary"])
                 tag = f"[{n}]" if len(sizes) == 1 else f"[{n} {size}x{size}]"
@@ -195,8 +210,8 @@ def main(argv=None) -> int:
     config = {"quick": quick, "width": sizes[0], "height": sizes[0], "sizes": sizes, "runs": runs, "warmup": warmup,
               "error_stride": stride_for(sizes[0]), "error_stride_by_size": {str(s): stride_for(s) for s in sizes},
               "steps_voxels": list(methods.STEPS), "default_early_termination": methods.DEFAULT_ET,
-              "peer_scenes": peer_scenes, "peers": peer_names, "command": "./volray bench " + " ".join(
-                  sys.argv[1:] if argv is None else argv)}
+              "peer_scenes": peer_scenes, "peers": peer_names, "peer_sizes": only,
+              "command": "./volray bench " + " ".join(sys.argv[1:] if argv is None else argv)}
     results = {"schema_version": report.SCHEMA_VERSION, "generated": time.strftime("%Y-%m-%dT%H:%M:%S"),
                "machine": machine, "config": config, "scenes": scene_info, "records": records, "peers": peers,
                "max_error": max_error_records}
@@ -256,6 +271,29 @@ def slopes(records) -> list:
     return out
 
 
+def _sci(x) -> str:
+    return "-" if x is None else f"{x:.2e}"
+
+
+def score_peer_record(r, scene, ref, stride) -> None:
+    """A peer record's error against the reference (with p99) and its own floor (tools/bench/floors.py)."""
+    from .floors import bench_error, noise_floor, quantization_floor, slice_floor
+
+    img, noise = r.pop("image_path", None), r.pop("noise_image_path", None)
+    if not (img and Path(img).exists()):
+        return
+    image = np.load(img)[::stride, ::stride]
+    r["error"] = bench_error(image, ref)
+    if r["renderer"] == "vtk":
+        r["floor"] = quantization_floor(ref)
+    elif r["renderer"] == "cycles" and noise and Path(noise).exists():
+        r["floor"] = noise_floor(image, np.load(noise)[::stride, ::stride], r["settings"].get("samples"))
+    elif r["renderer"] == "eevee" and r["settings"].get("slice_world"):
+        r["floor"] = slice_floor(scene.lut().table, r["settings"]["slice_world"])
+    else:
+        r["floor"] = {"max_abs": None, "rmse": None, "p99": None, "kind": "unknown"}
+
+
 def run_peer(peer, scene, quick, width, height, runs, folder, log):
     """Run one peer in a subprocess; returns (records, info). A crash becomes a recorded failure."""
     module = {"cycles": "tools.bench.peers.cycles", "eevee": "tools.bench.peers.eevee",
@@ -267,7 +305,7 @@ def run_peer(peer, scene, quick, width, height, runs, folder, log):
            "--out", str(folder)] + (["--quick"] if quick else [])
     start = time.perf_counter()
     try:
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800 if not quick else 600)
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=2400 if not quick else 1200)
         tail = (proc.stdout + proc.stderr)[-3000:]
         (folder / f"{peer}_{scene}.log").write_text(proc.stdout + "\n--- stderr ---\n" + proc.stderr)
     except subprocess.TimeoutExpired:

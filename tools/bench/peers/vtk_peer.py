@@ -20,7 +20,14 @@ Setup, matched to VolRay's model where VTK allows it:
   ends when its read-back has the pixels); VTK's own read-back is timed apart (``readback_seconds``);
 * read-back: RGBA from the off-screen framebuffer, which is 8 bits per channel: VTK's output is
   quantised to 1/255, so its max error cannot go below ~0.5/255 = 1.96e-3 and the 1e-3 target is out
-  of reach by construction (stated in the report). VTK also stops rays at opacity 1 - 1/255.
+  of reach by construction; its floor (``floors.quantization_floor``: the reference itself rounded to
+  8 bits) is reported beside its error. A float target was tried (issue 14): a ``vtkFramebufferPass``
+  with ``SetColorFormat(vtkTextureObject.Float32)`` around ``vtkRenderStepsPass`` gives an RGBA32F
+  texture that downloads (``GetColorTexture().Download().Download2D``) for polygonal actors, but with
+  VTK 9.7.2 on EGL / llvmpipe the GPU volume mapper draws nothing inside it (8-bit and float both 0),
+  and the window's own framebuffer is RGBA8. VTK also stops rays at opacity 1 - 1/255;
+* ``frame_time``: ``Render()`` + glFinish + the read-back (a whole frame: VTK keeps volume and TF
+  uploaded between frames, as VolRay does; the first frame, with compile and upload, is reported apart).
 """
 
 from __future__ import annotations
@@ -146,13 +153,15 @@ def main(argv=None) -> int:
 
     records, cpu_times = [], []
     steps = (1.0, 0.5, 0.25) if args.quick else (scene.steps or STEPS)
+    if scene.exact is not None:  # closed-form scenes judge the setup: VTK's error is first order in its step
+        steps = tuple(steps) + tuple(v for v in (0.125, 0.0625) if v < min(steps))
     first = True
     for step_voxels in steps:
         mapper.SetSampleDistance(step_voxels * scene.voxel_size)
         seconds, rgba, _ = frame()  # warm-up (first: shader compile and texture upload)
         if first:
             notes.append(f"first frame (compile, upload): {seconds:.2f} s")
-            first = False
+            first, first_seconds = False, seconds
         times, readbacks = [], []
         cpu_times.clear()
         for _ in range(args.runs):
@@ -163,8 +172,10 @@ def main(argv=None) -> int:
         np.save(path, rgba)
         records.append(record("vtk", scene.name, "vtk gpu raycast", {"sample_distance_voxels": step_voxels,
                                                                      "step_voxels": step_voxels},
-                              times, w, h, path, extra={"readback_seconds": float(np.median(readbacks)),
-                                                        "cpu_time": timing_stats(cpu_times)}))
+                              times, w, h, path, extra={
+                                  "readback_seconds": float(np.median(readbacks)), "cpu_time": timing_stats(cpu_times),
+                                  "frame_time": timing_stats([t + b for t, b in zip(times, readbacks, strict=True)]),
+                                  "first_frame_seconds": first_seconds}))
         print(f"vtk step {step_voxels}: {np.median(times) * 1e3:.1f} ms, alpha max {rgba[..., 3].max():.3f}",
               flush=True)
     info = {"summary": "VTK vtkGPUVolumeRayCastMapper, off-screen (EGL on Mesa llvmpipe), same volume, camera and "
