@@ -208,6 +208,22 @@ def _over_meshes(frame, meshes, projection) -> np.ndarray:
     return mesh_pass.window_depth_to_z(window_depth, projection)
 
 
+def _object_tf_hash(obj, loaded) -> str:
+    """The TF hash an image records for an object: its own TF's, or for channels and a label map every
+    channel's TF hash and the label rows, joined by '+' (the batch command's EXR lists them the same way)."""
+    from . import scene_mixture
+
+    if not scene_mixture.uses_mixture(obj.volray):
+        return scene_volumes.object_tf(obj, loaded.volume, loaded.key).content_hash()
+    mix = scene_mixture.resolve_mixture(loaded)
+    parts = [c.tf.content_hash() for c in mix.channels]
+    if mix.labels is not None:  # (array, rows, smooth): the rows' colours, opacities and visibility
+        import hashlib
+
+        parts.append("labels:" + hashlib.sha256(repr(mix.labels[1:]).encode()).hexdigest()[:16])
+    return "+".join(parts)
+
+
 def _stamp_fields(depsgraph, frame, view=None, projection=None) -> dict:
     """VolRay's metadata for the image files Blender writes (no timings, so files can be bit-identical); with the
     camera's matrices (row-major, 16 numbers written with repr: they read back exactly)."""
@@ -218,7 +234,7 @@ def _stamp_fields(depsgraph, frame, view=None, projection=None) -> dict:
     for obj, matrix_world in scene_volumes.volray_objects(depsgraph):
         loaded = scene_volumes.load_object(obj, matrix_world)  # from the data cache: the draw just read it
         modes.append(obj.volray.mode)
-        hashes.append(scene_volumes.object_tf(obj, loaded.volume, loaded.key).content_hash())
+        hashes.append(_object_tf_hash(obj, loaded))
     return {"VolRay Version": volray_version(), "VolRay Engine": "gpu", "VolRay Mode": ",".join(modes),
             "VolRay TF Hash": ",".join(hashes),
             "VolRay Step": f"{frame.stats.get('step_voxels', scene.volray.step_voxels):g} voxels",
