@@ -100,9 +100,9 @@ class BatchJob:
         """What the scene object stores: a 4D file's object follows the scene frame through its time points."""
         if self.time_points <= 1:
             return self.read_options
-        from ..io.sequence_frames import TIME_SERIES_OPTION
+        from ..io.sequence_frames import TIME_POINTS_OPTION, TIME_SERIES_OPTION
 
-        return {**self.read_options, TIME_SERIES_OPTION: True}
+        return {**self.read_options, TIME_SERIES_OPTION: True, TIME_POINTS_OPTION: self.time_points}
 
     def output(self, frame: int) -> Path:
         return output_path(self.out, frame)

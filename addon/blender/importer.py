@@ -231,7 +231,7 @@ def import_volume_steps(path, collection=None, *, name=None, raw_options=None, g
     key, volume = session.current().resources.data_cache.get(read_path, options)  # every read error is here
     if time_points > 1:  # the object keeps the flag, not this frame's time point
         options = {**{k: v for k, v in options.items() if k != "time_index"},
-                   sequence_frames.TIME_SERIES_OPTION: True}
+                   sequence_frames.TIME_SERIES_OPTION: True, sequence_frames.TIME_POINTS_OPTION: time_points}
     specs = import_channels.channel_specs(read_path, volume, channel_files, channel_grids, dict(
         raw_options=raw_options, nonfinite=nonfinite, memory_budget_bytes=memory_budget_bytes,
         downsample=downsample, relative_path=relative_path, options_for=read_options_for, stored=_stored,

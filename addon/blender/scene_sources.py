@@ -54,14 +54,16 @@ def _scene_frame() -> int:
     return int(scene.frame_current) if scene is not None else 1
 
 
-def _time_point_options(path: str, options: dict, settings, frame, owner: str) -> dict:
-    """The read options of the time point the frame shows, from the file's count of them (its first time point's
-    metadata, read once through the data cache)."""
+def _time_point_options(path: str, options: dict, settings, frame, owner: str, time_points=None) -> dict:
+    """The read options of the time point the frame shows, from the file's count of them (stored at import; else
+    its first time point's metadata, read through the data cache)."""
     from ..io.sequence_frames import frame_time_index
 
     try:
-        _key, first = session.current().resources.data_cache.get(path, {**options, "time_index": 0})
-        count = int(first.metadata.get("time_points", 1) or 1)
+        count = int(time_points or 0)
+        if count < 1:
+            _key, first = session.current().resources.data_cache.get(path, {**options, "time_index": 0})
+            count = int(first.metadata.get("time_points", 1) or 1)
         index = frame_time_index(count, _scene_frame() if frame is None else frame, settings.frame_offset,
                                  settings.frame_mode)
     except (OSError, ValueError) as exc:
@@ -83,8 +85,9 @@ def read_source(obj, source_path: str, read_options: str, frame: int | None = No
     # A linked object's relative path is relative to its library's .blend, not to this file.
     library = getattr(getattr(obj, "original", obj), "library", None)
     path = bpy.path.abspath(source_path, library=library)
+    time_points = options.pop("time_points", None)  # io.sequence_frames.TIME_POINTS_OPTION
     if getattr(settings, "use_sequence", False) and options.pop("time_series", False):  # one 4D file's time points
-        options = _time_point_options(path, options, settings, frame, owner)
+        options = _time_point_options(path, options, settings, frame, owner, time_points)
     elif getattr(settings, "use_sequence", False):
         from ..io.sequence_frames import frame_file
 

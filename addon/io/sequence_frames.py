@@ -19,12 +19,14 @@ from ..core.choices import OBJECT_FRAME_MODES, ids
 from .errors import VolumeReadError
 from .sequence import Sequence, find_sequence, frame_path, map_frame
 
-__all__ = ["FRAME_MODES", "TIME_SERIES_OPTION", "blender_volume_sequence", "frame_file", "frame_time_index",
-           "from_blender_volume", "sequence_of"]
+__all__ = ["FRAME_MODES", "TIME_POINTS_OPTION", "TIME_SERIES_OPTION", "blender_volume_sequence", "frame_file",
+           "frame_time_index", "from_blender_volume", "sequence_of"]
 
-#: Read option of an object that follows the time points of one 4D file (NIfTI, TIFF) instead of numbered files:
-#: the reader never sees it; the frame picks ``time_index`` (:func:`frame_time_index`).
+#: Read options of an object that follows the time points of one 4D file (NIfTI, TIFF) instead of numbered files,
+#: and their count (stored at import, so a redraw reads nothing to find it): the reader never sees them; the
+#: frame picks ``time_index`` (:func:`frame_time_index`).
 TIME_SERIES_OPTION = "time_series"
+TIME_POINTS_OPTION = "time_points"
 
 #: Frame modes an object can use (``'clip'``, which shows nothing outside the files, needs the renderer to skip
 #: an object, which it cannot yet; :func:`from_blender_volume` maps Blender's CLIP to ``'extend'`` and says so).

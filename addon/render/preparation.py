@@ -100,11 +100,21 @@ def prepared(array, data_key, resources, name: str = "volume") -> streaming.Prep
     return resources.cached("prepared", data_key, lambda: _prepare(array, data_key, resources, name))
 
 
+def stored_factors(data_key, resources) -> tuple:
+    """The factors of the data key's pyramid on disk. Read from disk until there are some, then kept: a viewport
+    asks at every coarse redraw, and a pyramid built later is still found."""
+    held = resources.peek("pyramid_factors", data_key)
+    if held:
+        return held
+    folder = pyramid_folder(data_key, resources)
+    factors = pyramid_cache.stored_factors(folder) if folder is not None else ()
+    return resources.cached("pyramid_factors", data_key, lambda: factors) if factors else ()
+
+
 def ensure_pyramid(data_key, array, resources, name: str = "volume") -> tuple:
     """Build (one pass, with progress) and store the pyramid if it is not on disk; returns the stored factors."""
     prepared(array, data_key, resources, name)
-    folder = pyramid_folder(data_key, resources)
-    return pyramid_cache.stored_factors(folder) if folder is not None else ()
+    return stored_factors(data_key, resources)
 
 
 def preview_level(data_key, shape_zyx, max_texels: int, resources) -> PreviewLevel | None:
@@ -112,10 +122,10 @@ def preview_level(data_key, shape_zyx, max_texels: int, resources) -> PreviewLev
     when the data itself fits the budget or no pyramid is stored. Reads only the level's file."""
     if math.prod(shape_zyx) <= max_texels:
         return None
-    folder = pyramid_folder(data_key, resources)
-    factors = pyramid_cache.stored_factors(folder) if folder is not None else ()
+    factors = stored_factors(data_key, resources)
     if not factors:
         return None
+    folder = pyramid_folder(data_key, resources)
     wanted = pyramid.factor_for_budget(shape_zyx, max_texels, finest=2)
     factor = min((f for f in factors if f >= wanted), default=max(factors))
     array = resources.cached("pyramid_level", (data_key, factor), lambda: pyramid_cache.load_level(folder, factor))

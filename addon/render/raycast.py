@@ -510,6 +510,18 @@ def _gpu_matrix(m: np.ndarray):
     return Matrix(np.asarray(m, dtype=np.float64).tolist())
 
 
+def _compiled_front_to_back(items, view) -> tuple:
+    """``(compile seconds, items nearest first)``: every variant compiled before drawing (timed apart), and the
+    order frames composite in (box centre distance, or the bricks' own key)."""
+    from ... import gpu_shaders
+
+    start = time.perf_counter()
+    for item in items:
+        gpu_shaders.get_shader(item.mode, item.features)  # compiled once per variant
+    ordered = sorted(items, key=lambda it: it.sort_key or (camera_distance(it, view), 0))
+    return time.perf_counter() - start, ordered
+
+
 def render_frame(items, view, projection, width: int, height: int, march: MarchSettings,
                  cache: FrameCache | None = None) -> FrameResult:
     """Ray-cast every item and composite them front to back (nearest box centre first).
@@ -518,18 +530,13 @@ def render_frame(items, view, projection, width: int, height: int, march: MarchS
     correctly; interpenetrating boxes are ordered by centre distance, not per sample. ``cache``
     (the session's, a benchmark's) keeps the GPU objects an unchanged next frame re-uses.
     """
-    from ... import gpu_shaders
 
     cache = FrameCache() if cache is None else cache
-    compile_start = time.perf_counter()
-    for item in items:
-        gpu_shaders.get_shader(item.mode, item.features)  # compiled once per variant; timed apart from drawing
-    compile_seconds = time.perf_counter() - compile_start
+    compile_seconds, ordered = _compiled_front_to_back(items, view)
     start = time.perf_counter()
     phases: dict = {}
     color = depth = samples = None
     truncated = 0
-    ordered = sorted(items, key=lambda it: it.sort_key or (camera_distance(it, view), 0))
     for slot, item in enumerate(ordered):
         lazy = item.volume is None and item.upload is not None
         if lazy:  # over the GPU memory budget: one brick resident at a time
@@ -583,12 +590,8 @@ def render_frame_gpu(items, view, projection, width: int, height: int, march: Ma
     from ... import gpu_shaders
 
     cache = FrameCache() if cache is None else cache
-    compile_start = time.perf_counter()
-    for item in items:
-        gpu_shaders.get_shader(item.mode, item.features)
-    compile_seconds = time.perf_counter() - compile_start
+    compile_seconds, ordered = _compiled_front_to_back(items, view)
     start = time.perf_counter()
-    ordered = sorted(items, key=lambda it: it.sort_key or (camera_distance(it, view), 0))
     if not ordered:
         color = cache.accumulation(width, height)
         color.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))

@@ -16,7 +16,7 @@ from types import SimpleNamespace
 import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
-from test_engine_render import H, W, assert_close, read_exr_rgba, render_to_exr, setup_scene
+from test_engine_render import H, W, assert_close, configure_exr_render, read_exr_rgba, render_to_exr, setup_scene
 
 from volray.addon.core import transfer_function as tfm
 from volray.addon.io import tf_json
@@ -125,15 +125,7 @@ def label_scene(tmp_path, table_text=SLICER_TABLE):
     cam.rotation_euler = Vector((0.0, 0.0, -1.0)).to_track_quat("-Z", "Y").to_euler()
     scene.collection.objects.link(cam)
     scene.camera = cam
-    scene.render.engine = "VOLRAY"
-    scene.render.resolution_x, scene.render.resolution_y = W, H
-    scene.render.resolution_percentage = 100
-    scene.render.film_transparent = True
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.image_settings.color_mode = "RGBA"
-    scene.render.image_settings.color_depth = "32"
-    scene.volray.early_termination = 1.0
-    bpy.context.view_layer.update()
+    configure_exr_render(scene)
     return scene, obj
 
 

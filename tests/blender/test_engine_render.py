@@ -65,6 +65,12 @@ def setup_scene(tmp_path, camera_location, camera_target, lens=35.0, ortho_scale
     cam.rotation_euler = (Vector(camera_target) - Vector(camera_location)).to_track_quat("-Z", "Y").to_euler()
     scene.collection.objects.link(cam)
     scene.camera = cam
+    configure_exr_render(scene)
+    return scene, obj
+
+
+def configure_exr_render(scene):
+    """The VOLRAY engine at W x H to a 32-bit RGBA EXR, transparent film, no early termination."""
     scene.render.engine = "VOLRAY"
     scene.render.resolution_x, scene.render.resolution_y = W, H
     scene.render.resolution_percentage = 100
@@ -74,7 +80,6 @@ def setup_scene(tmp_path, camera_location, camera_target, lens=35.0, ortho_scale
     scene.render.image_settings.color_depth = "32"
     scene.volray.early_termination = 1.0
     bpy.context.view_layer.update()
-    return scene, obj
 
 
 def render_to_exr(scene, path):
