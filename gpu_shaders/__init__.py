@@ -27,9 +27,11 @@ MODES = {mode.id: mode.march for mode in RENDER_MODES}
 MODES["fetch_only"] = "march_fetch.glsl"  # benchmark: the practical fetch limit, not a user mode
 #: Optional features per mode.
 #: scene_depth: rays end at opaque geometry (viewport overlay); clipping: clip planes and crop box (clip_lib.glsl);
-#: exact_filter: trilinear and LUT filtering written out in float32 (classify_lib.glsl), as on Blender 5.0, instead of
-#: the hardware filter, whose sub-texel weights have 8 bits (llvmpipe and most GPUs): about 2x the fetch cost.
-_ALL_MODES = frozenset({"scene_depth", "clipping", "exact_filter"})
+#: crop_outside (with clipping): the crop box keeps its outside, so a ray has up to two pieces, marched one after
+#: the other into one result (main_frag.glsl); exact_filter: trilinear and LUT filtering written out in float32
+#: (classify_lib.glsl), as on Blender 5.0, instead of the hardware filter, whose sub-texel weights have 8 bits
+#: (llvmpipe and most GPUs): about 2x the fetch cost.
+_ALL_MODES = frozenset({"scene_depth", "clipping", "crop_outside", "exact_filter"})
 MODE_FEATURES = {mode: _ALL_MODES for mode in MODES}
 #: Modes that walk the cells of the trilinear field (cell_lib.glsl): exact by default, or "sampled"
 #: (the values at the samples only: core/choices.py EVALUATIONS).
@@ -75,6 +77,8 @@ def shader_key(mode: str, features=()) -> tuple:
     unknown = set(features) - allowed
     if "proxy_start" in features and "skipping" not in features:
         raise ValueError("the 'proxy_start' feature needs 'skipping' (it reads the occupancy grid)")
+    if "crop_outside" in features and "clipping" not in features:
+        raise ValueError("the 'crop_outside' feature needs 'clipping' (it reads the crop box)")
     if unknown:
         raise ValueError(f"features {sorted(unknown)} are not available in mode {mode!r}; "
                          f"available: {', '.join(sorted(allowed)) or 'none'}")

@@ -6,11 +6,13 @@
  * Exact: march_begin integrates the first cell, march_segment every cell the ray enters before the
  * segment's back, each whole (the step only sets how the walk is chunked). Sampled: march_begin takes the
  * value at span.x, march_segment adds the segment's trapezoid. Never stops early.
- * march_end: rgb = Chat(mean) over the length covered (all of it unless truncated), alpha 1, depth = span.x. */
+ * march_end: rgb = Chat(mean) over the length covered (all of it unless truncated), alpha 1, depth = span.x. A
+ * later piece of the ray (crop box kept outside) adds to the integral and length in m.carry. */
 
 struct MarchState {
   float value_front;
-  float integral;
+  float integral;       /* over the pieces marched so far, this one included */
+  float covered_before; /* the earlier pieces' length (crop box kept outside) */
 #ifndef VOLRAY_SAMPLED
   CellWalk walk;
   float covered_until; /* the walk has integrated [span.x, covered_until] */
@@ -33,7 +35,8 @@ void average_cell(inout MarchState state, float t_end)
 
 bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
-  state.integral = 0.0;
+  state.integral = m.carry.x; /* 0, or the earlier pieces' integral and length */
+  state.covered_before = m.carry.y;
 #ifdef VOLRAY_SAMPLED
   state.value_front = sample_volume(ray_point(ray, seg.front));
 #else
@@ -67,11 +70,14 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
 void march_end(Ray ray, Segment seg, MarchState state, inout March m)
 {
 #ifdef VOLRAY_SAMPLED
-  float covered = seg.front - seg.span.x;
+  float covered = state.covered_before + (seg.front - seg.span.x);
 #else
-  float covered = state.covered_until - seg.span.x;
+  float covered = state.covered_before + (state.covered_until - seg.span.x);
 #endif
   float mean = covered > 0.0 ? state.integral / covered : state.value_front;
   m.acc = vec4(classify(mean).rgb, 1.0);
-  m.depth = seg.span.x;
+  m.carry = vec4(state.integral, covered, 0.0, 0.0);
+  if (m.pieces == 0) {
+    m.depth = seg.span.x;
+  }
 }

@@ -2,12 +2,14 @@
  * what a mode's phases tell the loop. The loop itself is march() in main_frag.glsl:
  *
  *   bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
- *     First sample, clipping of seg.t_end, jumps ahead (segment_jump); false: nothing to march.
+ *     First sample, clipping of seg.t_end, jumps ahead (segment_jump); false: nothing to march. A later piece
+ *     of the ray (m.pieces > 0: a crop box kept outside) resumes from m: acc, depth and carry.
  *   int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout March m)
  *     One segment [seg.front, seg.back]: classify and accumulate; returns STEP_NEXT, STEP_DONE
  *     (the ray's result is final) or STEP_JUMPED (the mode moved the cursor: no sample taken).
  *   void march_end(Ray ray, Segment seg, MarchState state, inout March m)
- *     The result from the state (always called, also when march_begin returned false).
+ *     The result from the state (always called, also when march_begin returned false), and m.carry for a
+ *     later piece; m.done where nothing behind can change the result.
  *
  * A mode's march_*.glsl defines MarchState and those three functions, nothing of the loop.
  * Segments are cut at seg.span.x + (k + jitter) * dt (docs/CONVENTIONS.md). */
@@ -17,11 +19,15 @@ struct March {
   float depth;    /* world t of the first significant hit, -1 if none */
   float samples;  /* segments marched (jumps over empty cells are not samples) */
   bool truncated; /* stopped by the iteration cap, not by the ray's end or full opacity */
+  bool done;      /* the result is final (full opacity, surface found): later pieces are not marched */
+  int steps;      /* iterations of the pieces marched so far */
+  int pieces;     /* pieces marched so far: a later one (crop box kept outside) resumes from this result */
+  vec4 carry;     /* what a mode resumes from besides acc and depth: its extremum, or its integral and length */
 };
 
 March march_init()
 {
-  return March(vec4(0.0), -1.0, 0.0, false);
+  return March(vec4(0.0), -1.0, 0.0, false, false, 0, 0, vec4(0.0));
 }
 
 #define STEP_NEXT 0   /* the segment is done: go on to the next one */

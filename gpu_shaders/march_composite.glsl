@@ -38,7 +38,7 @@ bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m
   state.value_front = 0.0;
   state.occupied_until = -1.0;
   state.block = vec4(0.0);
-  state.remaining = 1.0;
+  state.remaining = 1.0 - m.acc.a; /* a later piece resumes behind the earlier ones */
 #ifdef VOLRAY_PREINTEGRATED
   state.value_front = sample_volume(ray_point(ray, seg.front));
   state.front_point = tf_point(state.value_front);

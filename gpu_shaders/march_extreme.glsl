@@ -7,7 +7,8 @@
  * sets how the walk is chunked); a cell whose corners cannot beat the best value so far is skipped.
  * VOLRAY_SAMPLED: the value at each segment's back only (every boundary and both ends are sampled); misses
  * the peaks between samples, cheaper per segment.
- * Both never stop early. march_end: rgb = Chat(value), alpha 1, depth = where the value was found.
+ * Both never stop early. march_end: rgb = Chat(value), alpha 1, depth = where the value was found; a later piece
+ * of the ray (crop box kept outside) starts from that value (extreme_resume).
  * VOLRAY_MIXTURE (channels, with VOLRAY_SAMPLED only): each channel's extremum on its own (state.best_channels),
  * the colours added (mixture_lib.glsl additive_colour); depth = the ray's entry. */
 
@@ -66,6 +67,30 @@ void extreme_cell(inout MarchState state, float t_end)
 }
 #endif
 
+#ifdef VOLRAY_CROP_OUTSIDE
+/* A later piece of the ray starts from the earlier pieces' extremum (m.carry, found at m.depth), which keeps
+ * ties. */
+void extreme_resume(inout MarchState state, March m)
+{
+  if (m.pieces == 0) {
+    return;
+  }
+#  ifdef VOLRAY_MIXTURE
+#    ifdef VOLRAY_MODE_MIP
+  state.best_channels = max(m.carry, state.best_channels);
+#    else
+  state.best_channels = min(m.carry, state.best_channels);
+#    endif
+  state.best_t = m.depth;
+#  else
+  float value = state.best, t = state.best_t;
+  state.best = m.carry.x;
+  state.best_t = m.depth;
+  extreme_consider(state, value, t);
+#  endif
+}
+#endif
+
 bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m)
 {
   state.best_t = seg.front;
@@ -77,6 +102,11 @@ bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m
 #else
   state.walk = cell_walk_begin(ray, seg.front);
   state.best = cell_eval(cell_cubic(state.walk), 0.0);
+#endif
+#ifdef VOLRAY_CROP_OUTSIDE
+  extreme_resume(state, m);
+#endif
+#ifndef VOLRAY_SAMPLED
   extreme_cell(state, seg.span.y);
 #endif
   return true;
@@ -110,8 +140,10 @@ void march_end(Ray ray, Segment seg, MarchState state, inout March m)
 {
 #ifdef VOLRAY_MIXTURE
   m.acc = vec4(additive_colour(state.best_channels), 1.0);
+  m.carry = state.best_channels;
 #else
   m.acc = vec4(classify(state.best).rgb, 1.0);
+  m.carry = vec4(state.best);
 #endif
   m.depth = state.best_t;
 }

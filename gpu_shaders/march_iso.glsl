@@ -130,5 +130,6 @@ void march_end(Ray ray, Segment seg, MarchState state, inout March m)
     float shade = (len > params.mode_params.z) ? abs(dot(gradient / len, ray.dir_ws)) : 1.0;
     m.acc = vec4(classify(params.mode_params.x).rgb * shade, 1.0);
     m.depth = state.t_hit;
+    m.done = true; /* also for a hit at the piece's start: a later piece is not searched */
   }
 }

@@ -333,6 +333,8 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     cut.add_argument("--crop", type=parse_crop, metavar="I0,J0,K0,I1,J1,K1",
                      help="keep only this box, in voxel index coordinates (voxel centres at integers, so the whole "
                           "volume is -0.5 .. n-0.5 on each axis)")
+    cut.add_argument("--crop-outside", action="store_true",
+                     help="with --crop: keep what lies outside the box instead (cut the box out of the volume)")
     view = parser.add_argument_group("camera and frames")
     view.add_argument("--size", type=parse_size, metavar="WxH",
                       help="image size in pixels (default 512x512, or the --camera-from scene's resolution)")
@@ -455,6 +457,8 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
     if args.isovalue is not None and not math.isfinite(args.isovalue):
         parser.error(f"--isovalue must be finite, got {args.isovalue}")
     _check_channel_args(parser, args)
+    if getattr(args, "crop_outside", False) and getattr(args, "crop", None) is None:
+        parser.error("--crop-outside needs --crop I0,J0,K0,I1,J1,K1 (the box to cut out)")
     if len(args.clip) > MAX_CLIP_PLANES:
         parser.error(f"--clip given {len(args.clip)} times; at most {MAX_CLIP_PLANES} clip planes per volume")
     if args.scheduler is not None and not re.fullmatch(r"(tcp|tls|inproc|ucx)://\S+", args.scheduler):

@@ -183,7 +183,7 @@ class FrameRenderer:
             index_to_world = np.array(self.obj.matrix_world) @ index_to_object
             crop.matrix_world = Matrix(index_to_world.tolist())
             entry = self.obj.volray.clip_objects.add()
-            entry.object, entry.keep = crop, "inside"
+            entry.object, entry.keep = crop, "outside" if self.job.crop_outside else "inside"
 
     def _clip_planes(self, frame: int) -> list:
         """Each --clip plane at ``frame`` as (point, unit normal): moved linearly from the first frame's plane to the
@@ -212,7 +212,8 @@ class FrameRenderer:
         planes = "; ".join(",".join(repr(float(v)) for v in (*point, *normal)) for point, normal in
                            self._clip_planes(frame))
         crop = ",".join(repr(float(v)) for v in (*self.job.crop[0], *self.job.crop[1])) if self.job.crop else ""
-        return {"clip_planes": planes or "none", "crop_box_index": crop or "none"}
+        return {"clip_planes": planes or "none", "crop_box_index": crop or "none",
+                "crop_keeps": ("outside" if self.job.crop_outside else "inside") if self.job.crop else "none"}
 
     def _place_camera(self, frame: int):
         if self.job.camera_from:

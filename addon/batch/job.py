@@ -65,6 +65,7 @@ class BatchJob:
     render_level: str = "1"  # --level: the data ("1") or a pyramid level's factor (core/choices.py RENDER_LEVELS)
     clip: list = field(default_factory=list)  # per plane: [first frame's X,Y,Z,NX,NY,NZ] (+ the last frame's)
     crop: list | None = None  # [[I0, J0, K0], [I1, J1, K1]] in voxel index coordinates
+    crop_outside: bool = False  # --crop-outside: the crop box keeps its outside
     channels: list = field(default_factory=list)  # a mixture's channels (mixture_job.plan_channels); [] for one
     labels: dict | None = None  # --labels: the table's entries and the boundary (the last channel is the label map)
 
@@ -278,15 +279,20 @@ def _scene_defaults(blend: str) -> dict:
             bpy.data.objects.remove(camera)
 
 
-def _check_crop(crop, shape_zyx) -> None:
-    """A --crop box that misses the volume's voxels would render nothing: refused before any frame."""
+def _check_crop(crop, shape_zyx, outside=False) -> None:
+    """A --crop box that misses the volume's voxels (or, with --crop-outside, covers all of them) would render
+    nothing: refused before any frame."""
     if crop is None:
         return
     extent = [n - 0.5 for n in shape_zyx[::-1]]
+    size = " x ".join(str(n) for n in shape_zyx[::-1])
+    text = ','.join(f'{v:g}' for v in (*crop[0], *crop[1]))
     if not all(lo < hi_n and hi > -0.5 for lo, hi, hi_n in zip(crop[0], crop[1], extent, strict=True)):
-        size = " x ".join(str(n) for n in shape_zyx[::-1])
-        raise BatchUsageError(f"--crop {','.join(f'{v:g}' for v in (*crop[0], *crop[1]))} lies outside the volume "
+        raise BatchUsageError(f"--crop {text} lies outside the volume "
                               f"({size} voxels: index coordinates -0.5 .. n - 0.5 on each axis)")
+    if outside and all(lo <= -0.5 and hi >= hi_n for lo, hi, hi_n in zip(crop[0], crop[1], extent, strict=True)):
+        raise BatchUsageError(f"--crop {text} with --crop-outside cuts the whole volume away ({size} voxels: index "
+                              f"coordinates -0.5 .. n - 0.5 on each axis)")
 
 
 def plan_job(args) -> BatchJob:
@@ -340,7 +346,7 @@ def plan_job(args) -> BatchJob:
     size = args.size or (scene_defaults["size"] if scene_defaults else (512, 512))
     isovalue = args.isovalue if args.isovalue is not None else 0.5 * (tf.domain[0] + tf.domain[1])
     corners = box_corners(volume.texture_to_object).tolist()
-    _check_crop(getattr(args, "crop", None), volume.array.shape)
+    _check_crop(getattr(args, "crop", None), volume.array.shape, bool(getattr(args, "crop_outside", False)))
     return BatchJob(
         volume=str(first),
         read_options=options, sequence=sequence, tf_json=tf_text, tf_hash=tf_hash, channels=channels, labels=labels,
@@ -355,4 +361,5 @@ def plan_job(args) -> BatchJob:
         cache_folder=str(Path(args.cache_folder).absolute()) if getattr(args, "cache_folder", None) else "",
         render_level=str(getattr(args, "level", "1")),
         clip=[[list(pose) for pose in plane] for plane in getattr(args, "clip", [])],
-        crop=[list(c) for c in args.crop] if getattr(args, "crop", None) else None)
+        crop=[list(c) for c in args.crop] if getattr(args, "crop", None) else None,
+        crop_outside=bool(getattr(args, "crop_outside", False)))

@@ -1,11 +1,10 @@
 """The clip objects of a VolRay object as world-space cuts (``core.clipping.Clipping``), read at draw time.
 
 An Empty is a plane (its location and local XY plane; "inside" keeps the side its local Z axis points to), any
-other object a crop box (its bounding box in its local space, so it rotates and scales with the object). The
-world matrices are the evaluated ones of the frame being drawn, so animated clip objects follow the animation.
-A clip entry that cannot be used (no object, an object deleted from the scene, a flat box, a box set to keep
-its outside, more than ``MAX_CLIP_PLANES`` planes or a second box) is left out with a warning; nothing else
-changes.
+other object a crop box (its bounding box in its local space, so it rotates and scales with the object), keeping
+its inside or its outside. The world matrices are the evaluated ones of the frame being drawn, so animated clip
+objects follow the animation. A clip entry that cannot be used (no object, an object deleted from the scene, a flat
+box, more than ``MAX_CLIP_PLANES`` planes or a second box) is left out with a warning; nothing else changes.
 """
 
 from __future__ import annotations
@@ -31,7 +30,8 @@ def _in_scene(ob, depsgraph) -> bool:
 
 
 def _cut(entry, depsgraph):
-    """``("plane", plane)`` or ``("box", box)`` of one clip entry; ValueError says why it cannot be used."""
+    """``("plane", plane)`` or ``("box", (box, keeps_outside))`` of one clip entry; ValueError says why it cannot be
+    used."""
     ob = entry.object
     if ob is None:
         raise ValueError("has no object (was it deleted?)")
@@ -40,18 +40,15 @@ def _cut(entry, depsgraph):
     matrix = _evaluated_matrix(ob, depsgraph)
     if ob.type == "EMPTY":
         return "plane", plane_from_matrix(matrix, keep_positive=entry.keep == "inside")
-    if entry.keep != "inside":
-        raise ValueError(f"keeps the outside of the box {ob.name!r}; a box can only keep its inside (use planes to "
-                         "cut a corner away)")
     corners = np.asarray([tuple(c) for c in ob.bound_box], dtype=np.float64)
-    return "box", box_from_bounds(matrix, corners.min(axis=0), corners.max(axis=0))
+    return "box", (box_from_bounds(matrix, corners.min(axis=0), corners.max(axis=0)), entry.keep != "inside")
 
 
 def object_clipping(obj, depsgraph=None, warnings=None) -> Clipping | None:
     """The cuts of a VolRay object's clip entries at the frame ``depsgraph`` is evaluated at (None: no clip
     objects). Unusable entries are left out; each adds a line to ``warnings``."""
     entries = getattr(obj.volray, "clip_objects", ())
-    planes, box = [], None
+    planes, box, box_outside = [], None, False
     for n, entry in enumerate(entries, start=1):
         try:
             kind, cut = _cut(entry, depsgraph)
@@ -66,6 +63,6 @@ def object_clipping(obj, depsgraph=None, warnings=None) -> Clipping | None:
         if kind == "plane":
             planes.append(cut)
         else:
-            box = cut
-    clipping = Clipping(tuple(planes), box)
+            box, box_outside = cut
+    clipping = Clipping(tuple(planes), box, box_outside)
     return clipping if clipping.active else None

@@ -143,8 +143,8 @@ CLIP_KEEP = (
            "Plane (an Empty): keep the side its local Z axis points to; box (an object with bounds): keep what "
            "is inside its bounding box"),
     Choice("outside", "Keep Outside",
-           "Plane: keep the side opposite its local Z axis; a box keeps only its inside (cutting a box away would "
-           "leave two pieces of a ray), so a box set to outside is ignored with a warning"),
+           "Plane: keep the side opposite its local Z axis; box: cut its bounding box out of the volume and keep "
+           "the rest"),
 )
 
 FRAME_MODES = (

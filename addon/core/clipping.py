@@ -7,8 +7,10 @@ shader's ray lives, with the same parameter t: world distance), and ``clip_inter
 
 * A plane ``(a, b, c, d)`` keeps the points with ``a x + b y + c z + d >= 0`` (its normal ``(a, b, c)`` points
   into the kept side; points on the plane are kept).
-* The crop box is ``box_to_world``: an affine map of the unit cube ``[0, 1]^3`` onto the kept box (any rotation,
-  scale or shear), so an object's bounds and a voxel-index box are one kind of box.
+* The crop box is ``box_to_world``: an affine map of the unit cube ``[0, 1]^3`` onto the box (any rotation,
+  scale or shear), so an object's bounds and a voxel-index box are one kind of box. It keeps its inside, or with
+  ``box_outside`` its outside: then the box's chord is a *gap* in the ray's interval, which leaves up to two pieces
+  (``split_interval``), each marched and integrated exactly and joined front to back.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ import numpy as np
 
 from .camera import safe_reciprocal
 
-__all__ = ["MAX_CLIP_PLANES", "Clipping", "box_from_bounds", "box_from_index", "clip_interval",
-           "plane_from_matrix", "plane_from_point_normal", "texture_cuts"]
+__all__ = ["MAX_CLIP_PLANES", "Clipping", "box_chord", "box_from_bounds", "box_from_index", "clip_interval",
+           "plane_from_matrix", "plane_from_point_normal", "split_interval", "texture_cuts"]
 
 #: Most clip planes per volume (the shader's uniform array ``clip_planes`` has this many entries).
 MAX_CLIP_PLANES = 8
@@ -36,19 +38,28 @@ def _rows(matrix) -> tuple:
 class Clipping:
     """World-space cuts of one volume (hashable: the frame cache keys uniform blocks by them).
 
-    ``planes``: up to ``MAX_CLIP_PLANES`` tuples ``(a, b, c, d)``; ``box``: the rows of ``box_to_world``, or None.
+    ``planes``: up to ``MAX_CLIP_PLANES`` tuples ``(a, b, c, d)``; ``box``: the rows of ``box_to_world``, or None;
+    ``box_outside``: the box keeps its outside (cuts a hole) instead of its inside.
     """
 
     planes: tuple = ()
     box: tuple | None = None
+    box_outside: bool = False
 
     def __post_init__(self):
         if len(self.planes) > MAX_CLIP_PLANES:
             raise ValueError(f"at most {MAX_CLIP_PLANES} clip planes per volume, got {len(self.planes)}")
+        if self.box_outside and self.box is None:
+            raise ValueError("box_outside needs a crop box")
 
     @property
     def active(self) -> bool:
         return bool(self.planes) or self.box is not None
+
+    @property
+    def cuts_hole(self) -> bool:
+        """The crop box keeps its outside: rays may have two kept pieces (the shader's 'crop_outside' feature)."""
+        return self.box is not None and self.box_outside
 
 
 def plane_from_point_normal(point, normal) -> tuple:
@@ -125,12 +136,23 @@ def texture_cuts(clipping: Clipping | None, texture_to_world) -> tuple[np.ndarra
     return planes, box
 
 
-def clip_interval(o_tex, d_tex, t_start, t_end, planes, texture_to_box):
+def box_chord(o_tex, d_tex, texture_to_box):
+    """``(t_enter, t_exit)`` of texture-space rays in the box ``texture_to_box`` maps onto ``[0, 1]^3`` (the shader's
+    ``ray_aabb``: the entry clamped to ``t >= 0``; no chord where ``t_exit <= t_enter``)."""
+    box = np.asarray(texture_to_box, dtype=np.float64)
+    o_box = np.asarray(o_tex, dtype=np.float64) @ box[:3, :3].T + box[:3, 3]
+    inv = safe_reciprocal(np.asarray(d_tex, dtype=np.float64) @ box[:3, :3].T)
+    t_a, t_b = (0.0 - o_box) * inv, (1.0 - o_box) * inv
+    return np.maximum(np.max(np.minimum(t_a, t_b), axis=-1), 0.0), np.min(np.maximum(t_a, t_b), axis=-1)
+
+
+def clip_interval(o_tex, d_tex, t_start, t_end, planes, texture_to_box, box_outside=False):
     """Cut the intervals ``[t_start, t_end]`` of texture-space rays ``o + t d`` to ``texture_cuts``' planes and box.
 
     Returns ``(t_start, t_end, hit)`` like ``camera.ray_box_intersect`` (zeros where nothing is left). The rule is
     the shader's: per plane ``t = -(P.o + P_w) / (P.d)`` with the safe reciprocal; a plane facing along the ray
-    (``P.d >= 0``, zero included) moves the start, one facing against it the end.
+    (``P.d >= 0``, zero included) moves the start, one facing against it the end. With ``box_outside`` the box
+    cuts nothing here: its chord is the gap ``split_interval`` takes out.
 
     >>> planes, box = texture_cuts(Clipping(((-1.0, 0.0, 0.0, 0.25),)), np.eye(4))
     >>> clip_interval(np.array([[-1.0, 0.5, 0.5]]), np.array([[1.0, 0, 0]]), np.array([1.0]), np.array([2.0]),
@@ -145,11 +167,25 @@ def clip_interval(o_tex, d_tex, t_start, t_end, planes, texture_to_box):
         t = -num * safe_reciprocal(den)
         t1 = np.where(den < 0.0, np.minimum(t1, t), t1)
         t0 = np.where(den < 0.0, t0, np.maximum(t0, t))
-    box = np.asarray(texture_to_box, dtype=np.float64)
-    o_box = o_tex @ box[:3, :3].T + box[:3, 3]
-    inv = safe_reciprocal(d_tex @ box[:3, :3].T)
-    t_a, t_b = (0.0 - o_box) * inv, (1.0 - o_box) * inv
-    t0 = np.maximum(t0, np.maximum(np.max(np.minimum(t_a, t_b), axis=-1), 0.0))
-    t1 = np.minimum(t1, np.min(np.maximum(t_a, t_b), axis=-1))
+    if not box_outside:
+        box_in, box_out = box_chord(o_tex, d_tex, texture_to_box)
+        t0, t1 = np.maximum(t0, box_in), np.minimum(t1, box_out)
     hit = t1 > t0
     return np.where(hit, t0, 0.0), np.where(hit, t1, 0.0), hit
+
+
+def split_interval(t_start, t_end, gap_start, gap_end):
+    """The pieces of ``[t_start, t_end]`` outside the gap ``(gap_start, gap_end)`` (none where the gap is empty):
+    ``(first, second)``, each a ``(start, end)`` pair of arrays, empty where ``end <= start``. As the shader's
+    ``main()`` splits a ray at a crop box kept outside: the first piece ends at the gap's entry, the second starts
+    at its exit, and without a gap the first piece is the whole interval.
+
+    >>> split_interval(np.array([0.0, 0.0]), np.array([4.0, 4.0]), np.array([1.0, 5.0]), np.array([3.0, 6.0]))
+    ((array([0., 0.]), array([1., 4.])), (array([3., 4.]), array([4., 4.])))
+    """
+    t0, t1 = np.asarray(t_start, dtype=np.float64), np.asarray(t_end, dtype=np.float64)
+    g0, g1 = np.asarray(gap_start, dtype=np.float64), np.asarray(gap_end, dtype=np.float64)
+    gap = (g0 < g1) & (g0 < t1) & (g1 > t0)
+    first_end = np.where(gap, np.minimum(t1, g0), t1)
+    second_start = np.where(gap, np.maximum(t0, g1), t1)
+    return (t0, first_end), (second_start, t1)

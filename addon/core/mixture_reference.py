@@ -28,10 +28,11 @@ _GAUSS_NODES = 0.5 + 0.5 * np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)])
 _GAUSS_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
 
 
-def _cuts(o_tex, d_tex, t_start, t_end, shape_zyx):
-    """Sorted cut distances per ray (``[R, P]``): the interval's ends and its crossings of index planes ``m / 2``."""
+def _cuts(o_tex, d_tex, t_start, t_end, shape_zyx, gap=None):
+    """Sorted cut distances per ray (``[R, P]``): the interval's ends, its crossings of index planes ``m / 2`` and
+    the ends of the gap a crop box kept outside takes out (``gap``, or None)."""
     n = np.array(shape_zyx[::-1], dtype=np.float64)
-    parts = [t_start[:, None], t_end[:, None]]
+    parts = [t_start[:, None], t_end[:, None]] + ([] if gap is None else [gap[0][:, None], gap[1][:, None]])
     for axis in range(3):
         u = np.arange(0, 2 * int(n[axis]) + 1) / (2.0 * n[axis])  # faces and centres, texture coordinates
         d = d_tex[:, axis:axis + 1]
@@ -57,10 +58,11 @@ def _sample_mixture(points, channels, labels):
     return mix(rgbs, kappas)
 
 
-def _composite_rays(o_tex, d_tex, cuts, channels, labels, parts):
-    """Premultiplied RGBA of rays whose cut pieces are each split into ``parts`` equal parts."""
+def _composite_rays(o_tex, d_tex, cuts, kept, channels, labels, parts):
+    """Premultiplied RGBA of rays whose cut pieces (``kept``: not in a gap) are each split into ``parts`` equal
+    parts."""
     a = cuts[:, :-1, None] + (cuts[:, 1:] - cuts[:, :-1])[..., None] * (np.arange(parts) / parts)
-    length = np.repeat(((cuts[:, 1:] - cuts[:, :-1]) / parts)[..., None], parts, axis=2)
+    length = np.repeat((np.where(kept, cuts[:, 1:] - cuts[:, :-1], 0.0) / parts)[..., None], parts, axis=2)
     a, length = a.reshape(len(cuts), -1), length.reshape(len(cuts), -1)
     t = a[..., None] + length[..., None] * _GAUSS_NODES
     points = o_tex[:, None, None, :] + t[..., None] * d_tex[:, None, None, :]
@@ -78,16 +80,17 @@ def _composite_rays(o_tex, d_tex, cuts, channels, labels, parts):
 
 
 def _composite(origins, dirs, texture_to_world, shape, channels, labels, clipping, tolerance, max_parts):
-    o_tex, d_tex, t_start, t_end, hit = _texture_rays(origins, dirs, texture_to_world, clipping)
+    all_rays, hit = _texture_rays(origins, dirs, texture_to_world, clipping)
     out = np.zeros((len(origins), 4))
     info = {"converged": True, "error_estimate": 0.0, "parts": 1}
     if not hit.any():
         return out, info
-    o_tex, d_tex = o_tex[hit], d_tex[hit]
-    cuts = _cuts(o_tex, d_tex, t_start[hit], t_end[hit], shape)
+    rays = all_rays.subset(hit)
+    cuts = _cuts(rays.o_tex, rays.d_tex, rays.t_start, rays.t_end, shape, rays.gap)
+    kept = ~rays.in_gap(np.arange(len(cuts))[:, None], cuts[:, :-1], cuts[:, 1:])
     parts, previous = 1, None
     while True:
-        current = _composite_rays(o_tex, d_tex, cuts, channels, labels, parts)
+        current = _composite_rays(rays.o_tex, rays.d_tex, cuts, kept, channels, labels, parts)
         if previous is not None:
             info["error_estimate"] = float(np.abs(current - previous).max(initial=0.0))
             if info["error_estimate"] <= tolerance:

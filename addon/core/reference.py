@@ -55,7 +55,7 @@ import numpy as np
 
 from .camera import pixel_rays, ray_box_intersect, safe_reciprocal, world_rays_to_texture
 from .choices import RENDER_MODES, ids
-from .clipping import clip_interval, texture_cuts
+from .clipping import box_chord, clip_interval, split_interval, texture_cuts
 from .preintegration import segment_integral
 from .segment_optics import composite_front_to_back, segment_opacity
 from .transfer_function import Lut
@@ -258,33 +258,61 @@ def sample_trilinear_gradient(array, tex):
 
 @dataclass
 class _Rays:
-    """Hit rays of one chunk in texture space, with their world-distance interval."""
+    """Hit rays of one chunk in texture space, with their world-distance interval and, where a crop box keeps its
+    outside, the gap its chord takes out of it (``core.clipping.split_interval``; None: no gap)."""
 
     o_tex: np.ndarray  # (R, 3)
     d_tex: np.ndarray  # (R, 3)
     t_start: np.ndarray  # (R,)
     t_end: np.ndarray  # (R,)
+    gap: tuple | None = None  # (gap_start, gap_end), each (R,), inside [t_start, t_end] or empty
 
     def points(self, ray, t):
         """Texture coordinates of rays ``ray`` (shape of t without its last axes) at distances t."""
         extra = (None,) * (t.ndim - ray.ndim)
         return self.o_tex[ray][(..., *extra, slice(None))] + t[..., None] * self.d_tex[ray][(..., *extra, slice(None))]
 
+    def subset(self, idx) -> "_Rays":
+        gap = None if self.gap is None else (self.gap[0][idx], self.gap[1][idx])
+        return _Rays(self.o_tex[idx], self.d_tex[idx], self.t_start[idx], self.t_end[idx], gap)
+
+    def pieces(self):
+        """The kept pieces ``(first, second)`` of every ray (``split_interval``; the second empty without a gap)."""
+        if self.gap is None:
+            return (self.t_start, self.t_end), (self.t_end, self.t_end)
+        return split_interval(self.t_start, self.t_end, *self.gap)
+
+    def kept_length(self) -> np.ndarray:
+        (a0, a1), (b0, b1) = self.pieces()
+        return np.maximum(a1 - a0, 0.0) + np.maximum(b1 - b0, 0.0)
+
+    def in_gap(self, ray, t_a, t_b) -> np.ndarray:
+        """Whether the pieces ``[t_a, t_b]`` of rays ``ray`` (cut at the gap's ends) lie in the gap."""
+        if self.gap is None:
+            return np.zeros(np.shape(t_a), dtype=bool)
+        mid = 0.5 * (t_a + t_b)
+        return (mid > self.gap[0][ray]) & (mid < self.gap[1][ray])
+
 
 def _texture_rays(origins, dirs, texture_to_world, clipping=None, ray_end=None):
-    """Texture-space rays and their interval in the box, cut by the clip planes and crop box as the shader cuts it
-    (``core.clipping``): the clipped-away parts are outside the interval, so nothing there is integrated."""
+    """Texture-space rays (``_Rays``, all of them) and which hit: their interval in the box, cut by the clip planes
+    and the crop box as the shader cuts it (``core.clipping``), so nothing clipped away is integrated. A crop box
+    kept outside leaves the interval whole and sets the gap its chord takes out of it; a ray kept nowhere misses."""
     o_tex, d_tex = world_rays_to_texture(origins, dirs, texture_to_world)
     t_start, t_end, hit = ray_box_intersect(o_tex, d_tex)
+    gap = None
     if clipping is not None and clipping.active:
         planes, box = texture_cuts(clipping, texture_to_world)
-        t_start, t_end, hit = clip_interval(o_tex, d_tex, t_start, t_end, planes, box)
-        t_start, t_end = np.where(hit, t_start, 0.0), np.where(hit, t_end, 0.0)
+        t_start, t_end, hit = clip_interval(o_tex, d_tex, t_start, t_end, planes, box, clipping.cuts_hole)
+        if clipping.cuts_hole:
+            gap = box_chord(o_tex, d_tex, box)
     if ray_end is not None:  # opaque geometry where the rays end (the final render's meshes), world distance
         t_end = np.minimum(t_end, ray_end)
         hit = hit & (t_end > t_start)
-        t_start, t_end = np.where(hit, t_start, 0.0), np.where(hit, t_end, 0.0)
-    return o_tex, d_tex, t_start, t_end, hit
+    rays = _Rays(o_tex, d_tex, np.where(hit, t_start, 0.0), np.where(hit, t_end, 0.0), gap)
+    if gap is not None:
+        hit = hit & (rays.kept_length() > 0.0)
+    return rays, hit
 
 
 def _sample_values(array, rays, ray, t):
@@ -315,6 +343,8 @@ def _cell_intervals(shape_zyx, rays):
     p0 = rays.o_tex * n - 0.5
     inv = safe_reciprocal(rays.d_tex * n)
     cuts = [rays.t_start[:, None], rays.t_end[:, None]]
+    if rays.gap is not None:  # a crop box kept outside: cut at its chord's ends, and drop what lies between
+        cuts += [rays.gap[0][:, None], rays.gap[1][:, None]]
     for axis in range(3):
         planes = np.arange(int(n[axis]), dtype=np.float64)
         cuts.append((planes[None, :] - p0[:, axis : axis + 1]) * inv[:, axis : axis + 1])
@@ -322,6 +352,8 @@ def _cell_intervals(shape_zyx, rays):
     t = np.sort(np.clip(t, rays.t_start[:, None], rays.t_end[:, None]), axis=1)
     t_a, t_b = t[:, :-1], t[:, 1:]
     ray, slot = np.nonzero(t_b > t_a)
+    kept = ~rays.in_gap(ray, t_a[ray, slot], t_b[ray, slot])
+    ray, slot = ray[kept], slot[kept]
     return ray, slot, t_a[ray, slot], t_b[ray, slot], t_a.shape[1]
 
 
@@ -724,7 +756,7 @@ def _composite_chunk(array, classify, rays, cells, settings):
     cubic = coeffs * scale
     cubic[:, 0] = (coeffs[:, 0] - lo) * scale
     n_rays = len(rays.t_start)
-    ch = _Chunk(ray, t_b - t_a, cubic, rays.t_end - rays.t_start, np.zeros(n_rays), np.zeros((n_rays, 3)),
+    ch = _Chunk(ray, t_b - t_a, cubic, rays.kept_length(), np.zeros(n_rays), np.zeros((n_rays, 3)),
                 np.zeros(n_rays), np.zeros((n_rays, 3)), np.zeros(n_rays))
     u_ends, w_ends = _monotone_bounds(cubic)
     j0, counts = _crossing_counts(w_ends, knots)
@@ -805,7 +837,7 @@ def _average_chunk(array, classify, rays, cells):
     ray, _, t_a, t_b, _ = cells
     integral = (t_b - t_a) * (coeffs @ np.array([1.0, 1 / 2, 1 / 3, 1 / 4]))  # exact for the cubic
     total = np.bincount(ray, weights=integral, minlength=len(rays.t_start))
-    value = total / (rays.t_end - rays.t_start)
+    value = total / rays.kept_length()
     return _opaque_colour(classify, value), value, samples
 
 
@@ -939,13 +971,13 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     chunk = max(1, min(settings.chunk_rays, int(settings.memory_mb * 2**20 // per_ray)))
     for b0 in range(0, len(flat_origins), _RAY_BLOCK):  # rays in blocks: working memory independent of their number
         block = slice(b0, b0 + _RAY_BLOCK)
-        o_tex, d_tex, t_start, t_end, hit = _texture_rays(flat_origins[block], flat_dirs[block], texture_to_world,
-                                                          clipping, None if flat_ends is None else flat_ends[block])
+        block_rays, hit = _texture_rays(flat_origins[block], flat_dirs[block], texture_to_world, clipping,
+                                        None if flat_ends is None else flat_ends[block])
         info.rays_hit += int(hit.sum())
         hit_index = np.nonzero(hit)[0]
         for c0 in range(0, len(hit_index), chunk):
             idx = hit_index[c0 : c0 + chunk]
-            rays = _Rays(o_tex[idx], d_tex[idx], t_start[idx], t_end[idx])
+            rays = block_rays.subset(idx)
             cells = _cell_intervals(array.shape, rays)
             if settings.mode == "composite":
                 rgba, work, change, error, samples = _composite_chunk(array, classify, rays, cells, settings)
@@ -1024,6 +1056,29 @@ def _segment_edges(t_start, t_end, dt, jitter):
     return np.concatenate([t_start[:, None], b, t_end[:, None]], axis=1)
 
 
+def _stepped_piece(array, rays, t_start, t_end, dt, jitter, classify, table, info):
+    """Premultiplied RGBA of the segments of ``[t_start, t_end]`` per ray (zero where it is empty), counted in
+    ``info``."""
+    t_end = np.maximum(t_end, t_start)
+    edges = _segment_edges(t_start, t_end, dt, jitter)
+    length = np.diff(edges, axis=1)
+    local = np.arange(len(t_start))
+    if table is None:
+        middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
+        rgb, kappa = _classify(classify, middle)
+        opacity = segment_opacity(kappa * length)
+        info.samples += int(np.count_nonzero(length))
+    else:
+        front = _sample_values(array, rays, local, edges[:, :-1])
+        back = _sample_values(array, rays, local, edges[:, 1:])
+        middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
+        rgb, tau = segment_integral(table, front, middle, back, length)
+        opacity = segment_opacity(tau)
+        info.samples += 3 * int(np.count_nonzero(length))
+    info.segments += int(np.count_nonzero(length))
+    return composite_front_to_back(rgb * opacity[..., None], opacity)
+
+
 def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, jitter=0.0, table=None, clipping=None):
     """The GPU's discretisation in float64: exact-length segments, midpoint-sampled or pre-integrated.
 
@@ -1064,34 +1119,21 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     jitter = np.broadcast_to(np.asarray(jitter, dtype=np.float64), shape).reshape(-1)
     if np.any((jitter < 0) | (jitter >= 1)):
         raise ValueError("jitter must lie in [0, 1)")
-    o_tex, d_tex, t_start, t_end, hit = _texture_rays(
-        origins.reshape(-1, 3), np.reshape(dirs, (-1, 3)), texture_to_world, clipping
-    )
+    all_rays, hit = _texture_rays(origins.reshape(-1, 3), np.reshape(dirs, (-1, 3)), texture_to_world, clipping)
     out = np.zeros((len(hit), 4))
     info = StepInfo(dt=float(dt), rays_hit=int(hit.sum()))
     hit_index = np.nonzero(hit)[0]
-    longest = float((t_end - t_start).max(initial=0.0))
+    longest = float((all_rays.t_end - all_rays.t_start).max(initial=0.0))
     chunk = max(1, _BATCH_POINTS // (int(longest / dt) + 3))
     for c0 in range(0, len(hit_index), chunk):
         idx = hit_index[c0 : c0 + chunk]
-        rays = _Rays(o_tex[idx], d_tex[idx], t_start[idx], t_end[idx])
-        edges = _segment_edges(rays.t_start, rays.t_end, dt, jitter[idx])
-        length = np.diff(edges, axis=1)
-        local = np.arange(len(idx))
-        if table is None:
-            middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
-            rgb, kappa = _classify(classify, middle)
-            opacity = segment_opacity(kappa * length)
-            info.samples += int(np.count_nonzero(length))
-        else:
-            front = _sample_values(array, rays, local, edges[:, :-1])
-            back = _sample_values(array, rays, local, edges[:, 1:])
-            middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
-            rgb, tau = segment_integral(table, front, middle, back, length)
-            opacity = segment_opacity(tau)
-            info.samples += 3 * int(np.count_nonzero(length))
-        info.segments += int(np.count_nonzero(length))
-        out[idx] = composite_front_to_back(rgb * opacity[..., None], opacity)
+        rays = all_rays.subset(idx)
+        # Each kept piece on its own segment grid from its start, as the shader marches it; joined front to back.
+        (a0, a1), (b0, b1) = rays.pieces()
+        first = _stepped_piece(array, rays, a0, a1, dt, jitter[idx], classify, table, info)
+        second = _stepped_piece(array, rays, b0, b1, dt, jitter[idx], classify, table, info) if np.any(b1 > b0) \
+            else 0.0
+        out[idx] = first + (1.0 - first[:, 3:4]) * second
     return out.reshape(shape + (4,)), info
 
 

@@ -65,9 +65,12 @@ def with_scene_depth(items, depth_texture):
 
 
 def with_clipping_feature(features, clipping) -> tuple:
-    """The features, with 'clipping' exactly when ``clipping`` cuts anything (off, the program has no clip code)."""
-    features = tuple(f for f in features if f != "clipping")
-    return tuple(sorted(features + ("clipping",))) if clipping is not None and clipping.active else features
+    """The features, with 'clipping' exactly when ``clipping`` cuts anything (off, the program has no clip code),
+    and 'crop_outside' when its crop box keeps its outside."""
+    features = tuple(f for f in features if f not in ("clipping", "crop_outside"))
+    if clipping is None or not clipping.active:
+        return features
+    return tuple(sorted(features + ("clipping",) + (("crop_outside",) if clipping.cuts_hole else ())))
 
 
 def camera_distance(item: DrawItem, view) -> float:

@@ -93,11 +93,13 @@ _SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 def _march_box(item: DrawItem):
     """Texture-space box outside which the item's shader marches nothing (the miss output: colour 0,
-    aux (-1, 0, 0, 0)): the volume's box, cut to the brick's owned cells and the visible cells."""
+    aux (-1, 0, 0, 0)): the volume's box, cut to the brick's owned cells, the visible cells and a crop box that
+    keeps its inside."""
     lo, hi = np.zeros(3), np.ones(3)
     boxes = [item.brick_box] if "bricked" in item.features else []
     boxes += [item.occupied_bounds] if "skipping" in item.features else []
-    boxes += [_crop_bounds(item)] if item.clipping is not None and item.clipping.box is not None else []
+    crops = item.clipping is not None and item.clipping.box is not None and not item.clipping.cuts_hole
+    boxes += [_crop_bounds(item)] if crops else []
     for a, b in boxes:
         # The shader's slab test (ray_aabb) orders each axis' planes itself: a box given as (hi, lo) is the
         # same box to it (the empty occupancy's ((1, 1, 1), (0, 0, 0)) is the whole texture box).

@@ -110,3 +110,42 @@ def test_gpu_and_reference_apply_the_same_clip_and_crop(volume, tmp_path):
         assert np.abs(gpu[ch] - ref[ch]).max() < 0.01, ch  # the quarter-voxel step's error
     assert header["volray.crop_box_index"] == ref_header["volray.crop_box_index"] == "2.0,-0.5,1.0,15.0,19.5,17.0"
     assert header["volray.clip_planes"] == ref_header["volray.clip_planes"] != "none"
+
+
+def test_crop_outside_cuts_the_box_out_on_the_gpu_and_in_the_reference(volume, tmp_path):
+    path, raw, _c = volume
+    box = "--crop=4,3,2,15,14,16"
+    renders = {}
+    for engine in ("gpu", "reference"):
+        for keep in ("inside", "outside"):
+            flag = ["--crop-outside"] if keep == "outside" else []
+            out = tmp_path / f"{engine}_{keep}.exr"
+            result = cli(path, *raw, box, *flag, "--engine", engine, "--step", "0.25", "--out", out)
+            assert result.returncode == 0, result.stderr[-3000:]
+            renders[engine, keep] = read_exr(out)
+    full = cli(path, *raw, "--engine", "reference", "--out", tmp_path / "full.exr")
+    assert full.returncode == 0, full.stderr[-3000:]
+    whole, _ = read_exr(tmp_path / "full.exr")
+    (inside, _), (outside, header) = renders["reference", "inside"], renders["reference", "outside"]
+    assert inside["A"].max() > 0.1 and np.abs(whole["A"] - outside["A"]).max() > 0.1, "the box must cut"
+    # Optical depths add along every ray: the box's part and the rest make the whole.
+    np.testing.assert_allclose((1 - inside["A"]) * (1 - outside["A"]), 1 - whole["A"], atol=1e-5)
+    gpu, gpu_header = renders["gpu", "outside"]
+    for ch in "RGBA":
+        assert np.abs(gpu[ch] - outside[ch]).max() < 0.01, ch  # the quarter-voxel step's error
+    uncut = cli(path, *raw, "--step", "0.25", "--out", tmp_path / "gpu_full.exr")
+    assert uncut.returncode == 0, uncut.stderr[-3000:]
+    # The cut-out part takes no samples: the two renders' segments are the whole's, up to the pieces' partial ones.
+    pieces = gpu["samples"] + renders["gpu", "inside"][0]["samples"]
+    assert np.all(np.abs(pieces - read_exr(tmp_path / "gpu_full.exr")[0]["samples"]) <= 3)
+    assert header["volray.crop_keeps"] == gpu_header["volray.crop_keeps"] == "outside"
+
+
+def test_crop_outside_needs_a_box_that_leaves_something(volume, tmp_path, capsys):
+    path, raw, _c = volume
+    with pytest.raises(SystemExit) as exc:
+        batch_args.parse_args([str(path), "--crop-outside"])
+    assert exc.value.code == 2 and "--crop-outside needs --crop" in capsys.readouterr().err
+    result = cli(path, *raw, "--crop=-1,-1,-1,20,20,20", "--crop-outside", "--out", tmp_path / "f.exr")
+    assert result.returncode == 2 and "cuts the whole volume away" in result.stderr
+    assert not list(tmp_path.iterdir())

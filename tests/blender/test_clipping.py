@@ -106,9 +106,14 @@ def test_mesh_cube_is_a_rotated_crop_box(volray, empty_scene, tmp_path):
     assert 0.05 * full[..., 3].sum() < cropped[..., 3].sum() < 0.9 * full[..., 3].sum()
     assert np.all(cropped[..., 3] <= full[..., 3] + 1e-6)
     obj.volray.clip_objects[0].keep = "outside"
-    ignored, stats = render_to_exr(scene, tmp_path / "outside.exr")
-    assert any("can only keep its inside" in w for w in stats["warnings"]), stats["warnings"]
-    np.testing.assert_array_equal(ignored, full)
+    outside, stats = render_to_exr(scene, tmp_path / "outside.exr")
+    assert not stats.get("warnings")
+    # Optical depths add along a ray in any medium: the transmittance through the cube's part times the rest's is
+    # the whole ray's (up to the step's error: the pieces are marched on grids of their own).
+    assert outside[..., 3].sum() < 0.97 * full[..., 3].sum()
+    np.testing.assert_allclose((1.0 - cropped[..., 3]) * (1.0 - outside[..., 3]), 1.0 - full[..., 3], atol=2e-3)
+    misses = cropped[..., 3] == 0.0
+    assert misses.sum() > 20 and np.abs(outside - full)[misses].max() < 1e-6
 
 
 def test_deleted_clip_object_warns_and_changes_nothing_else(volray, empty_scene, tmp_path):

@@ -36,7 +36,8 @@ def _constant_classify(colour, kappa):
     return lambda v: (np.broadcast_to(colour, np.shape(v) + (3,)), np.full(np.shape(v), kappa))
 
 
-def gpu_mixture(channels, view, projection, step, labels=None, mode="composite", texture_to_world=None):
+def gpu_mixture(channels, view, projection, step, labels=None, mode="composite", texture_to_world=None,
+                clipping=None):
     from volray.addon.render import mixture, raycast
     from volray.addon.render.params import MarchSettings
 
@@ -44,7 +45,7 @@ def gpu_mixture(channels, view, projection, step, labels=None, mode="composite",
 
     def job():
         items = mixture.prepare_mixture_items(channels, t2w, step_world=step, voxel_size=step, mode=mode,
-                                              labels=labels)
+                                              labels=labels, clipping=clipping)
         return raycast.render_frame(items, view, projection, W, H, MarchSettings(step, early_termination=1.0))
 
     return run_on_gpu(job)
@@ -95,6 +96,36 @@ def test_smooth_channels_match_the_mixture_reference(volray):
     err = np.abs(frame.color - ref).max()
     assert ref[..., 3].max() > 0.3, "the scene must show the channels"
     assert err < 2e-3, err
+
+
+@pytest.mark.parametrize("mode", ["composite", "mip"])
+def test_channels_honour_a_crop_box_kept_outside(volray, mode):
+    """Both pieces of each ray mix the channels per sample (composite) or keep each channel's extremum (MIP)."""
+    from test_gpu_clipping import outside_clipping_in
+
+    from volray.addon.core.mixture_reference import render_mixture_reference
+    from volray.addon.core.transfer_function import TransferFunction
+
+    view, projection = camera("outside")
+    t2w = box_transform()
+    a = smooth_random_volume((10, 12, 14), seed=3)
+    b = smooth_random_volume((10, 12, 14), seed=8)
+    tfs = [TransferFunction(domain=(0.0, 1.0), opacity_points=((0.0, 0.0), (1.0, 0.7)), colormap=c, ref_length=0.3,
+                            ref_unit="world") for c in ("viridis", "magma")]
+    step = 0.25 * world_voxel(t2w, a.shape)
+    clipping = outside_clipping_in(t2w)
+    frame = gpu_mixture([(a, tfs[0]), (b, tfs[1])], view, projection, step, clipping=clipping, mode=mode)
+    luts = [tf.bake(voxel_size=step) for tf in tfs]
+    channels = [(a, luts[0].lookup), (b, luts[1].lookup)]
+    ref, _ = render_mixture_reference(channels, t2w, view, projection, W, H, mode=mode, clipping=clipping,
+                                      tolerance=1e-5)
+    whole, _ = render_mixture_reference(channels, t2w, view, projection, W, H, mode=mode, tolerance=1e-5)
+    assert np.abs(ref - whole).max() > 0.05, "the box must change the image"
+    if mode == "composite":
+        assert np.abs(frame.color - ref).max() < 2e-3
+    else:  # sampled maxima of smooth fields at 1/4 voxel
+        hit = (ref[..., 3] > 0) & (frame.color[..., 3] > 0)
+        assert hit.sum() > 50 and np.abs(frame.color - ref)[hit].max() < 0.03
 
 
 def _two_labels():

@@ -31,8 +31,9 @@ def _local(matrix, origins, dirs):
     return origins @ inv[:3, :3].T + inv[:3, 3], dirs @ inv[:3, :3].T
 
 
-def clipped_chord(view, projection, texture_to_world, plane=None, crop_to_world=None, planes=()):
-    """World length of each pixel ray inside the volume box, the planes' kept half-spaces and the crop box."""
+def clipped_chord(view, projection, texture_to_world, plane=None, crop_to_world=None, planes=(), crop_outside=False):
+    """World length of each pixel ray inside the volume box, the planes' kept half-spaces and the crop box (or, with
+    ``crop_outside``, outside it: the chord without its part in the box)."""
     from volray.addon.core.camera import pixel_rays
 
     origins, dirs = pixel_rays(view, projection, W, H)
@@ -45,7 +46,10 @@ def clipped_chord(view, projection, texture_to_world, plane=None, crop_to_world=
         t1 = np.where(den < 0, np.minimum(t1, t_hit), t1)
     if crop_to_world is not None:
         c0, c1 = _slab(*_local(crop_to_world, origins, dirs), 0.0, 1.0)
-        t0, t1 = np.maximum(t0, c0), np.minimum(t1, c1)
+        inside = np.clip(np.minimum(t1, c1) - np.maximum(t0, c0), 0.0, None)
+        if crop_outside:
+            return np.clip(t1 - t0, 0.0, None) - inside
+        return inside
     return np.clip(t1 - t0, 0.0, None)
 
 
@@ -242,6 +246,137 @@ def test_other_modes_honour_the_plane(scene, mode, evaluation):
         both = hit & (frame.color[..., 3] > 0)
         assert both.sum() > 50 and (hit != (frame.color[..., 3] > 0)).mean() < 0.03
         assert np.median(np.abs(frame.color - ref)[both]) < 5e-3
+        return
+    assert hit.sum() > 100
+    np.testing.assert_array_equal(frame.color[..., 3] > 0, hit)
+    assert np.abs(frame.color - ref)[hit].max() < (0.02 if evaluation == "exact" else 0.05)
+    assert np.abs(frame.color - ref)[hit].mean() < (2e-3 if evaluation == "exact" else 5e-3)
+
+
+# -- a crop box that keeps its outside: two pieces per ray ------------------------------------------------------------
+
+
+def inner_box():
+    """A rotated box inside the volume box (unit cube -> world): most rays through it keep a piece on each side."""
+    c, s = np.cos(0.4), np.sin(0.4)
+    m = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) @ np.diag([0.55, 0.5, 0.5, 1.0])
+    m[:3, 3] = (0.3, 0.15, 0.25)
+    return m
+
+
+def outside_clipping_in(t2w, planes=()):
+    """The inner box of the volume ``t2w`` maps, kept outside, with ``planes``."""
+    from volray.addon.core.clipping import Clipping
+
+    return Clipping(tuple(planes), box=tuple(map(tuple, np.asarray(t2w) @ inner_box())), box_outside=True)
+
+
+@pytest.mark.parametrize("cam", ["outside", "inside"])
+def test_crop_box_kept_outside_gives_the_closed_form_of_the_chord_without_the_box(volray, cam):
+    from volray.addon.core.reference import render_reference
+
+    view, projection = camera(cam)
+    t2w = scaled_rotated(scale=(1.2, 0.9, 1.1), angle=0.3, offset=(0.0, 0.05, 0.0))
+    chord = clipped_chord(view, projection, t2w, crop_to_world=t2w @ inner_box(), crop_outside=True)
+    full = clipped_chord(view, projection, t2w)
+    assert ((full > 0.05) & (chord < full - 0.05) & (chord > 0.05)).sum() > 30, "the box must take a middle out"
+    expected = closed_form(chord)
+    clipping = outside_clipping_in(t2w)
+    assert_matches(gpu_uniform_box(view, projection, t2w, clipping, step=0.05), expected)
+    ref, _info = render_reference(np.full((6, 7, 5), 3.0), t2w, constant_classify(), view, projection, W, H,
+                                  clipping=clipping)
+    assert np.abs(ref - expected).max() < 1e-9
+
+
+def test_crop_box_kept_outside_with_a_plane(volray):
+    from volray.addon.core.clipping import plane_from_point_normal
+    from volray.addon.core.reference import render_reference, render_stepped
+
+    view, projection = camera("outside")
+    plane = ((0.5, 0.5, 0.7), (0.2, -0.3, -1.0))
+    chord = clipped_chord(view, projection, np.eye(4), planes=[plane], crop_to_world=inner_box(), crop_outside=True)
+    clipping = outside_clipping_in(np.eye(4), [plane_from_point_normal(*plane)])
+    expected = closed_form(chord)
+    frame = gpu_uniform_box(view, projection, np.eye(4), clipping, step=0.05)
+    assert_matches(frame, expected)
+    ref, _info = render_reference(np.full((6, 7, 5), 3.0), np.eye(4), constant_classify(), view, projection, W, H,
+                                  clipping=clipping)
+    assert np.abs(ref - expected).max() < 1e-9
+    stepped, info = render_stepped(np.full((6, 7, 5), 3.0), np.eye(4), constant_classify(), view, projection, W, H,
+                                   dt=0.05, clipping=clipping)
+    assert np.abs(stepped - expected).max() < 1e-12
+    # The segments of both pieces, each on its own grid, and none in the box: as many as the GPU takes.
+    assert abs(frame.total_samples - info.samples) <= 0.002 * info.samples
+
+
+def test_rays_wholly_in_a_box_kept_outside_are_empty_and_take_no_samples(volray):
+    from volray.addon.core.clipping import Clipping
+
+    view, projection = camera("outside")
+    big = np.diag([1.6, 3.0, 3.0, 1.0])
+    big[:3, 3] = (-1.0, -1.0, -1.0)  # all of the volume with x < 0.6: rays through that part only keep nothing
+    clipping = Clipping(box=tuple(map(tuple, big)), box_outside=True)
+    frame = gpu_uniform_box(view, projection, np.eye(4), clipping, step=0.05)
+    chord = clipped_chord(view, projection, np.eye(4), crop_to_world=big, crop_outside=True)
+    full = clipped_chord(view, projection, np.eye(4))
+    gone = (full > 0.05) & (chord < 1e-9)
+    assert gone.sum() > 20
+    assert np.all(frame.color[gone] == 0.0) and np.all(frame.samples[gone] == 0.0) and np.all(frame.depth[gone] == -1)
+    unclipped = gpu_uniform_box(view, projection, np.eye(4), None, step=0.05)
+    assert frame.total_samples < unclipped.total_samples
+
+
+@pytest.fixture(scope="module")
+def outside_scene(volray):
+    array = smooth_random_volume()
+    t2w = box_transform()
+    # The inner box mapped into this volume's world box: the middle of the volume is taken out.
+    return array, t2w, world_voxel(t2w, array.shape), outside_clipping_in(t2w)
+
+
+@pytest.mark.parametrize("features", [(), ("preintegrated",), ("skipping",), ("bricked",)])
+def test_composite_variants_honour_a_box_kept_outside(outside_scene, features):
+    from volray.addon.core.reference import render_stepped
+    from volray.addon.render.draw_items import preintegration_table
+
+    array, t2w, voxel, clipping = outside_scene
+    tf = smooth_tf()
+    view, proj = camera("outside")
+    limit = 12 if "bricked" in features else None
+    gpu_features = tuple(f for f in features if f != "bricked")
+    frame, step = gpu_volume(array, t2w, tf, view, proj, clipping, features=gpu_features, limit=limit)
+    lut = tf.bake(voxel_size=voxel)
+    table = preintegration_table(lut) if "preintegrated" in features else None
+    ref, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table, clipping=clipping)
+    unclipped, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table)
+    assert np.abs(ref - unclipped).max() > 0.1, "the box must change the image"
+    assert np.abs(frame.color - ref).max() < 2e-3
+
+
+@pytest.mark.parametrize("mode, evaluation", [("mip", "exact"), ("minip", "exact"), ("average", "exact"),
+                                              ("iso", "exact"), ("mip", "sampled"), ("average", "sampled"),
+                                              ("iso", "sampled")])
+def test_other_modes_honour_a_box_kept_outside(outside_scene, mode, evaluation):
+    from volray.addon.core.reference import render_reference
+
+    array, t2w, voxel, clipping = outside_scene
+    tf = smooth_tf()
+    view, proj = camera("outside")
+    features = ("sampled",) if evaluation == "sampled" else ()
+    frame, _ = gpu_volume(array, t2w, tf, view, proj, clipping, mode=mode, features=features, step_voxels=0.25,
+                          isovalue=0.6)
+    lookup = tf.bake(voxel_size=voxel).lookup
+    ref, info = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6, clipping=clipping)
+    unclipped, plain = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6)
+    if mode != "minip":  # this volume's minima along each ray lie outside the box: MinIP keeps its image
+        assert np.abs(ref - unclipped).max() > 0.05, "the box must change the image"
+    hit = ref[..., 3] > 0
+    if mode == "iso":
+        both = hit & (frame.color[..., 3] > 0)
+        assert both.sum() > 50 and (hit != (frame.color[..., 3] > 0)).mean() < 0.03
+        assert np.median(np.abs(frame.color - ref)[both]) < 5e-3
+        # Behind the box: surfaces hidden by the box's content are found behind it.
+        assert np.nanmax(info.scalar[hit] - plain.scalar[hit]) > 0.05
         return
     assert hit.sum() > 100
     np.testing.assert_array_equal(frame.color[..., 3] > 0, hit)
