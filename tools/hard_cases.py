@@ -4,9 +4,10 @@
 
     ./volray python -m tools.hard_cases [--size 32x32] [--only NAME ...] [--json out/hard_cases.json]
 
-Every case is rendered at the default settings (step 0.5 voxel, jitter on, iso camera) and must meet the
-real-data tolerance: max <= 8/255 and RMSE <= 1/255 of the linear premultiplied RGBA. Exit status 1 if one
-does not.
+Every case is rendered at the batch command's default settings (an error bound of 1/255, jitter on, iso camera;
+a case may add options, like a fixed step) and must meet the real-data tolerance: max <= 8/255 and RMSE <= 1/255
+of the linear premultiplied RGBA. Exit status 1 if one does not. The JSON records the command and each case's
+errors, times and what the GPU render chose (its log line).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import json
 import subprocess
 import sys
 import tempfile
+import time
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -82,21 +85,25 @@ CASES = {
 }
 
 
-def _read_rgba(path: Path) -> np.ndarray:
+def _read_rgba(path: Path) -> tuple:
+    """The EXR's RGBA (float64) and its ``volray.*`` header fields as text."""
     import OpenEXR
 
     with OpenEXR.File(str(path), separate_channels=True) as exr:
         ch = exr.parts[0].channels
-        return np.stack([np.array(ch[c].pixels, dtype=np.float64) for c in "RGBA"], axis=-1)
+        header = {k: str(v) for k, v in exr.parts[0].header.items() if str(k).startswith("volray.")}
+        return np.stack([np.array(ch[c].pixels, dtype=np.float64) for c in "RGBA"], axis=-1), header
 
 
-def _render(volume: Path, engine: str, out: Path, size: str, extra) -> np.ndarray:
+def _render(volume: Path, engine: str, out: Path, size: str, extra) -> tuple:
     cmd = [str(ROOT / "volray"), "render", str(volume), "--size", size, "--camera", "iso", "--engine", engine,
            "--out", str(out), *extra]
+    start = time.perf_counter()
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stderr[-2000:]}")
-    return _read_rgba(out)
+    rgba, header = _read_rgba(out)
+    return rgba, header, time.perf_counter() - start
 
 
 def run_case(name: str, folder: Path, size: str) -> dict:
@@ -106,11 +113,14 @@ def run_case(name: str, folder: Path, size: str) -> dict:
     dtype = {"uint8": "uint8", "int16": "int16", "int32": "int32", "float32": "float32"}[array.dtype.name]
     volume = folder / f"{name.replace('.', '_')}_{nx}x{ny}x{nz}_{dtype}.raw"
     volume.write_bytes(np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<")).tobytes())
-    gpu = _render(volume, "gpu", folder / f"{name}_gpu.exr", size, extra)
-    ref = _render(volume, "reference", folder / f"{name}_ref.exr", size, [e for e in extra if e != "--no-jitter"])
+    gpu, header, seconds = _render(volume, "gpu", folder / f"{name}_gpu.exr", size, extra)
+    ref, _, _ = _render(volume, "reference", folder / f"{name}_ref.exr", size, [e for e in extra if e != "--no-jitter"])
     diff = np.abs(gpu - ref)
-    result = {"case": name, "max_255": float(diff.max() * 255), "rmse_255": float(np.sqrt(np.mean(diff**2)) * 255),
-              "ref_alpha_max": float(ref[..., 3].max()), "gpu_alpha_max": float(gpu[..., 3].max())}
+    result = {"case": name, "options": extra, "max_255": float(diff.max() * 255),
+              "rmse_255": float(np.sqrt(np.mean(diff**2)) * 255),
+              "ref_alpha_max": float(ref[..., 3].max()), "gpu_alpha_max": float(gpu[..., 3].max()),
+              "gpu_command_seconds": seconds, "step_voxels_used": header.get("volray.step_voxels_used"),
+              "max_error_summary": header.get("volray.max_error_summary", "")}
     result["ok"] = bool(diff.max() <= MAX_TOL and np.sqrt(np.mean(diff**2)) <= RMSE_TOL)
     return result
 
@@ -130,7 +140,10 @@ def main(argv=None) -> int:
                   f"{'ok' if r['ok'] else 'FAIL'}", flush=True)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=1))
+        command = "./volray python -m tools.hard_cases " + " ".join(argv if argv is not None else sys.argv[1:])
+        args.json.write_text(json.dumps({"command": command.strip(), "generated": datetime.now().isoformat(
+            timespec="seconds"), "size": args.size, "tolerance_255": {"max": 8, "rmse": 1}, "cases": results},
+            indent=1) + "\n")
     return 0 if all(r["ok"] for r in results) else 1
 
 

@@ -19,8 +19,8 @@ from ..core.clipping import MAX_CLIP_PLANES
 from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
 from .cameras import CAMERA_VIEWS, CameraSpec
 
-__all__ = ["BATCH_EARLY_TERMINATION", "ENGINES", "MODES", "BatchUsageError", "build_parser", "channel_list",
-           "parse_args",
+__all__ = ["BATCH_EARLY_TERMINATION", "BATCH_MAX_ERROR", "ENGINES", "MODES", "BatchUsageError", "build_parser",
+           "channel_list", "parse_args",
            "parse_camera", "parse_clip", "parse_crop", "parse_frames", "parse_shard", "parse_size", "parse_triple",
            "parse_window"]
 
@@ -28,6 +28,9 @@ MODES = choices.ids(choices.RENDER_MODES)
 #: Early termination of the batch command unless --early-termination says otherwise: the colour lost is at most
 #: 1e-6, below the float32 compositing noise and 1/1000 of the default step's error (docs/DECISIONS.md).
 BATCH_EARLY_TERMINATION = 1.0 - 1e-6
+#: The max error a batch render meets when it is given none of --step, --max-error and --early-termination: one
+#: 8-bit level of the linear premultiplied RGBA (docs/DECISIONS.md, "The batch command's default is an error bound").
+BATCH_MAX_ERROR = 1.0 / 255.0
 ENGINES = choices.ids(choices.ENGINES)
 
 
@@ -287,21 +290,26 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
                                                          for m in choices.EVALUATIONS) + " (default exact)")
     look.add_argument("--step", type=float, default=None, metavar="VOXELS",
                       help=f"distance between samples in voxels of the smallest spacing, {STEP_VOXELS_MIN:g} or "
-                           "more (default 0.5; not with --max-error); a ray takes at most 60,000 segments, so a tiny "
-                           "step may cut long "
-                           "rays short (counted, and reported per frame and in the EXR); the reference engine "
-                           "ignores it (it integrates to convergence)")
-    look.add_argument("--early-termination", type=float, default=BATCH_EARLY_TERMINATION, metavar="A",
+                           "more (not with --max-error; 0.5 with --early-termination or --max-error 0); a ray takes "
+                           "at most 60,000 segments, so a tiny step may cut long rays short (counted, and reported "
+                           "per frame and in the EXR); the reference engine ignores it (it integrates to "
+                           "convergence)")
+    look.add_argument("--early-termination", type=float, default=None, metavar="A",
                       help=f"stop a ray once its opacity reaches A ({EARLY_TERMINATION_RANGE[0]:g} .. 1; 1 is off): "
-                           "the colour lost behind is at most 1 - A, recorded in the EXR (default 1 - 1e-6, below "
-                           "float32 compositing noise; Blender's own renders default to 1 - 0.5/255); the "
-                           "reference engine never stops early")
+                           "the colour lost behind is at most 1 - A, recorded in the EXR (with --step or "
+                           "--max-error 0: default 1 - 1e-6, below float32 compositing noise; Blender's own renders "
+                           "default to 1 - 0.5/255); the reference engine never stops early")
     look.add_argument("--max-error", type=float, default=None, metavar="E",
                       help="choose the cheapest step, method (plain or pre-integrated) and early termination whose "
                            "estimated max error of the linear premultiplied RGBA is at most E (like 0.0039 for "
                            "1/255), from probe renders on every 4th pixel, certified a posteriori; the choice and "
                            "the estimate go to the log and the EXR metadata (gpu engine; replaces --step and "
-                           "--early-termination)")
+                           f"--early-termination). Default {BATCH_MAX_ERROR:.4g} (1/255) unless --step or "
+                           "--early-termination is given; 0: off (step 0.5 voxel)")
+    look.add_argument("--max-error-method", choices=choices.ids(choices.MAX_ERROR_METHODS), default="plain",
+                      help="with a max error: " + "; ".join(f"{m.id}: {m.description.lower()}"
+                                                           for m in choices.MAX_ERROR_METHODS)
+                           + " (default plain: the same files from every run and worker)")
     look.add_argument("--exact-filter", action="store_true",
                       help="trilinear and TF-table filtering in float32 in the shader instead of the GPU's filter "
                            "(8-bit sub-texel weights): exact where steep data meets a steep TF, about 2x the cost "
@@ -421,6 +429,16 @@ def _check_channel_args(parser, args) -> None:
         parser.error("--window is for one channel; give each channel's window in its --tf file")
 
 
+def _resolve_quality_defaults(args) -> None:
+    """The default is an error bound (``BATCH_MAX_ERROR``); a fixed --step or --early-termination, or --max-error 0,
+    asks for fixed settings instead (step 0.5 voxel, early termination ``BATCH_EARLY_TERMINATION``)."""
+    fixed = args.step is not None or args.early_termination is not None
+    if args.max_error is None:
+        args.max_error = 0.0 if fixed else BATCH_MAX_ERROR
+    args.step = 0.5 if args.step is None else args.step
+    args.early_termination = BATCH_EARLY_TERMINATION if args.early_termination is None else args.early_termination
+
+
 def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
     """Parse and check the command line; any problem is a usage error (``SystemExit(2)``).
 
@@ -436,12 +454,14 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
         parser.error(f"--step must be a number of voxels >= {STEP_VOXELS_MIN:g} (the smallest step VolRay takes), "
                      f"got {args.step}")
     if args.max_error is not None:
-        if not (math.isfinite(args.max_error) and 0.0 < args.max_error <= 0.5):
-            parser.error(f"--max-error must be an error of linear RGBA in (0, 0.5] (like 0.0039 for 1/255), "
-                         f"got {args.max_error}")
-        if args.step is not None:
+        if not (math.isfinite(args.max_error) and 0.0 <= args.max_error <= 0.5):
+            parser.error(f"--max-error must be an error of linear RGBA in (0, 0.5] (like 0.0039 for 1/255), or 0 "
+                         f"(off), got {args.max_error}")
+        if args.max_error > 0.0 and args.step is not None:
             parser.error("give either --step or --max-error, not both (--max-error chooses the step)")
-    args.step = 0.5 if args.step is None else args.step
+        if args.max_error > 0.0 and args.early_termination is not None:
+            parser.error("give either --early-termination or --max-error, not both (--max-error chooses it)")
+    _resolve_quality_defaults(args)
     low, high = EARLY_TERMINATION_RANGE
     if not (math.isfinite(args.early_termination) and low <= args.early_termination <= high):
         parser.error(f"--early-termination must be an opacity in [{low:g}, {high:g}] (1 is off), "

@@ -117,6 +117,7 @@ class FrameRenderer:
         scene.volray.step_voxels = self.job.step
         scene.volray.early_termination = self.job.early_termination
         scene.volray.max_error = self.job.max_error
+        scene.volray.max_error_method = self.job.max_error_method
         scene.volray.exact_filter = self.job.exact_filter
         scene.volray.render_level = self.job.render_level
         scene.volray.jitter = self.job.jitter
@@ -435,6 +436,7 @@ class FrameRenderer:
                 "render_level": self.job.render_level,
                 "step_voxels": (repr(self.job.step) if not self.job.max_error
                                 else "chosen for max_error (step_voxels_used)"),
+                "max_error_methods": self.job.max_error_method if self.job.max_error else "",
                 "frame": frame, "source": Path(path).name,
                 "isovalue": repr(self.job.isovalue) if self.job.mode == "iso" else "",
                 "evaluation": self.job.evaluation if self.job.mode in EVALUATED_MODES else "",

@@ -59,6 +59,7 @@ class BatchJob:
     evaluation: str = "exact"  # mip, minip, average, iso: core/choices.py EVALUATIONS
     early_termination: float = 1.0 - 1e-6  # args.BATCH_EARLY_TERMINATION; 1 is off
     max_error: float = 0.0  # > 0: the engine chooses step, method and early termination (core/quality.py)
+    max_error_method: str = "plain"  # --max-error-method (core/choices.py MAX_ERROR_METHODS)
     exact_filter: bool = False  # the shader's float32 trilinear filter instead of the hardware's
     time_points: int = 1  # > 1: one 4D file whose time points are the frames (io.sequence_frames.frame_time_index)
     cache_folder: str = ""  # --cache-folder: the pyramid cache (io.pyramid_cache.set_cache_folder)
@@ -357,6 +358,7 @@ def plan_job(args) -> BatchJob:
         out=str(Path(args.out).absolute()), png=args.png, half=args.half, engine=args.engine, jitter=args.jitter,
         seed=args.seed, box_corners=corners, evaluation=getattr(args, "evaluation", "exact"),
         early_termination=float(args.early_termination), max_error=float(getattr(args, "max_error", None) or 0.0),
+        max_error_method=str(getattr(args, "max_error_method", "plain")),
         exact_filter=bool(getattr(args, "exact_filter", False)), time_points=time_points,
         cache_folder=str(Path(args.cache_folder).absolute()) if getattr(args, "cache_folder", None) else "",
         render_level=str(getattr(args, "level", "1")),

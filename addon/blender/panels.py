@@ -9,6 +9,8 @@ from . import mixture_panel
 def draw_render_settings(layout, settings):
     """Scene-wide quality and limits (Properties > Render and the 3D view's sidebar)."""
     layout.prop(settings, "max_error")
+    if settings.max_error > 0.0:
+        layout.prop(settings, "max_error_method")
     chosen = layout.column()
     chosen.active = settings.max_error <= 0.0  # a final render with a max error chooses these itself
     chosen.prop(settings, "step_voxels")

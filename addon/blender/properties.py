@@ -15,7 +15,15 @@ from bpy.props import (
     StringProperty,
 )
 
-from ..core.choices import CLIP_KEEP, EVALUATIONS, OBJECT_FRAME_MODES, RENDER_LEVELS, RENDER_MODES, enum_items
+from ..core.choices import (
+    CLIP_KEEP,
+    EVALUATIONS,
+    MAX_ERROR_METHODS,
+    OBJECT_FRAME_MODES,
+    RENDER_LEVELS,
+    RENDER_MODES,
+    enum_items,
+)
 from ..render.params import EARLY_TERMINATION_RANGE, STEP_VOXELS_MIN
 from .mixture_properties import CLASSES as MIXTURE_CLASSES
 from .mixture_properties import VolRayMixtureSettings
@@ -160,6 +168,12 @@ class VolRayRenderSettings(bpy.types.PropertyGroup):
                      "on every 4th pixel, and report the estimate in the render stats and the EXR; the viewport "
                      "keeps the Step"),
         default=0.0, min=0.0, max=0.5, soft_max=0.02, precision=5, step=0.01,
+    )
+    max_error_method: EnumProperty(
+        name="Method",
+        description="How a max-error render picks plain or pre-integrated compositing",
+        items=enum_items(MAX_ERROR_METHODS),
+        default="fastest",
     )
     early_termination: FloatProperty(
         name="Early Termination",

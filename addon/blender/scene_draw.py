@@ -72,7 +72,8 @@ def choose_quality(depsgraph, view, projection, width, height):
     """The cheapest march of the scene whose estimated max error is at most its Max Error (``core.quality``).
 
     Probes render the same camera on a lattice of about every 4th pixel (the projection does not depend on the
-    image size at a fixed aspect). Pre-integration is tried only where an object composites.
+    image size at a fixed aspect). Pre-integration is tried only where an object composites and the scene's
+    *Method* is "fastest" (the one choice that compares measured times).
     """
     from ..core.quality import choose_quality as choose
     from ..core.quality import probe_size
@@ -86,7 +87,8 @@ def choose_quality(depsgraph, view, projection, width, height):
         frame = draw_scene(depsgraph, view, projection, probe_width, probe_height, viewport=False, setting=setting)
         return SimpleNamespace(color=frame.color, seconds=frame.seconds, samples=frame.total_samples)
 
-    return choose(probe, float(scene.volray.max_error), methods=(False, True) if composites else (False,),
+    timed = composites and scene.volray.max_error_method == "fastest"  # else plain only: no timing in the choice
+    return choose(probe, float(scene.volray.max_error), methods=(False, True) if timed else (False,),
                   min_step=STEP_VOXELS_MIN)
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "AUTO_WINDOWS", "BYTE_ORDERS", "CLIP_KEEP", "Choice", "DTYPES", "ENGINES", "FRAME_MODES", "NONFINITE_FILLS",
-    "EVALUATED_MODES", "EVALUATIONS", "LABEL_BOUNDARIES", "MIXTURE_MODES", "OBJECT_FRAME_MODES",
+    "EVALUATED_MODES", "EVALUATIONS", "LABEL_BOUNDARIES", "MAX_ERROR_METHODS", "MIXTURE_MODES", "OBJECT_FRAME_MODES",
     "REF_UNITS", "RENDER_MODES", "TF_PRESETS", "WINDOW_MODES", "by_id", "enum_items", "ids",
 ]
 
@@ -98,6 +98,16 @@ LABEL_BOUNDARIES = (
     Choice("smooth", "Smooth Boundary",
            "The label whose interpolated indicator is largest: smooth boundaries that still show only the labels "
            "on either side (never a label in between)"),
+)
+
+#: How a max-error render picks its compositing method (plain or pre-integrated).
+MAX_ERROR_METHODS = (
+    Choice("fastest", "Fastest Measured",
+           "Plain or pre-integrated, whichever the probes measure faster on this machine (where both cost about "
+           "the same, two runs may choose differently)"),
+    Choice("plain", "Plain Sampling",
+           "Midpoint sampling only: the choice depends on the images alone, so every run and every render worker "
+           "draws the same pixels"),
 )
 
 ENGINES = (

@@ -102,7 +102,9 @@ def test_exr_channels_types_and_metadata(data, baseline):
     assert tf_json.from_json(header["volray.tf"]) == data["tf_obj"]
     assert header["volray.blender"] == bpy.app.version_string
     assert (header["volray.engine"], header["volray.mode"], header["volray.step_voxels"], header["volray.frame"]) == \
-           ("gpu", "composite", "0.5", "2")
+           ("gpu", "composite", "chosen for max_error (step_voxels_used)", "2")  # the default: an error bound
+    assert float(header["volray.max_error_target"]) == pytest.approx(1 / 255)
+    assert header["volray.max_error_certified"] == "True" and float(header["volray.max_error_estimate"]) <= 1 / 255
     assert header["volray.jitter"] == "seed 2" and header["volray.source"] == "smooth.raw.gz"
     assert int(header["volray.samples_total"]) == int(channels["samples"].sum())
     summary = baseline["result"].stdout
@@ -312,8 +314,8 @@ def test_blend_renders_through_the_blender_b_route(volray, data, tmp_path):
     assert channels["ViewLayer.Combined.A"].max() > 0.05
 
     # The CLI with --camera-from renders the same scene (camera animation, size, frame range): same pixels.
-    cli(data["volume"], *RAW, "--tf", data["tf"], "--camera-from", blend, "--out", tmp_path / "cli_####.exr",
-        check=0)
+    cli(data["volume"], *RAW, "--tf", data["tf"], "--camera-from", blend, "--max-error", "0",
+        "--out", tmp_path / "cli_####.exr", check=0)  # the scene's fixed step 0.5, not the batch's error bound
     for frame in (1, 2):
         mine, _ = read_exr(tmp_path / f"cli_{frame:04d}.exr")
         with OpenEXR.File(str(tmp_path / "frames" / f"f_{frame:04d}.exr"), separate_channels=True) as exr:

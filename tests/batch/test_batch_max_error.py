@@ -27,7 +27,8 @@ def cli(*args, timeout=300):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--max-error", "0"], "--max-error must be an error of linear RGBA in (0, 0.5]"),
+    (["--max-error", "-0.001"], "--max-error must be an error of linear RGBA in (0, 0.5]"),
+    (["--max-error", "0.004", "--early-termination", "0.99"], "give either --early-termination or --max-error"),
     (["--max-error", "0.7"], "--max-error must be"),
     (["--max-error", "nan"], "--max-error must be"),
     (["--max-error", "0.004", "--step", "0.25"], "give either --step or --max-error"),
@@ -38,9 +39,16 @@ def test_bad_max_errors_are_usage_errors(argv, message, capsys):
     assert exc.value.code == 2 and message in capsys.readouterr().err
 
 
-def test_step_still_defaults_to_half_a_voxel():
-    assert batch_args.parse_args(["v.nhdr"]).step == 0.5
+def test_the_default_is_an_error_bound_and_fixed_settings_turn_it_off():
+    default = batch_args.parse_args(["v.nhdr"])
+    assert default.max_error == batch_args.BATCH_MAX_ERROR == 1 / 255
     assert batch_args.parse_args(["v.nhdr", "--max-error", "0.001"]).max_error == 0.001
+    for fixed in (["--step", "0.25"], ["--early-termination", "0.99"], ["--max-error", "0"]):
+        args = batch_args.parse_args(["v.nhdr", *fixed])
+        assert args.max_error == 0.0, fixed
+        assert args.step == (0.25 if "--step" in fixed else 0.5)
+        expected = 0.99 if "--early-termination" in fixed else batch_args.BATCH_EARLY_TERMINATION
+        assert args.early_termination == expected
 
 
 @pytest.fixture(scope="module")
