@@ -20,9 +20,10 @@ float segment_opacity(float x)
  * `remaining` is the transmittance 1 - acc.a in front of the block, kept from the last fold.
  * One plain sum over 64,000 faint segments drifts by up to 8e-4 (relative); the two levels keep
  * it below 1e-6 at about 5 % of the march's time on llvmpipe, where per-segment Kahan sums (with
- * `precise`) cost 8 %: docs/DECISIONS.md. The caller starts with acc = block = vec4(0),
- * remaining = 1, folds when its loop step count is a multiple of COMPOSITE_BLOCK (a block then
- * holds at most that many segments), and folds once more at the end. */
+ * `precise`) cost 8 %: docs/DECISIONS.md. The caller starts with block = vec4(0) and
+ * remaining = 1 - acc.a (acc = 0, or a crop box's earlier piece), folds when its loop step count is
+ * a multiple of COMPOSITE_BLOCK (a block then holds at most that many segments), and folds once
+ * more at the end. */
 #define COMPOSITE_BLOCK 64
 
 void composite_front_to_back(float remaining, inout vec4 block, vec3 chat, float opacity)
