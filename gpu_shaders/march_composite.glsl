@@ -1,7 +1,8 @@
 /* Composite mode: emission-absorption, front to back, exact segment lengths.
  * march_begin: the first front value (pre-integration); bricks and skipping clip seg.t_end and
  *   jump to the first segment that can contribute; false if the ray misses them.
- * march_segment: classify the segment (plain: at its midpoint), composite it; STEP_JUMPED over an empty macro cell,
+ * march_segment: classify the segment (plain: at its midpoint), composite it; skipping passes over empty macro
+ *   cells and takes the segment that leaves them in the same call (STEP_JUMPED only where that passes t_end),
  *   STEP_DONE at the early-termination opacity. m.depth = front of the segment where the
  *   opacity first reaches the depth threshold.
  * march_end: the last fold of the two-level sums (composite_lib.glsl) into m.acc.
@@ -13,6 +14,11 @@
 struct MarchState {
   float value_front;    /* the segment's front value, kept only when pre-integrating */
   float occupied_until; /* skipping: the current occupied macro cell ends here */
+#ifdef VOLRAY_SKIPPING
+  MacroWalk walk;       /* skipping: the ray's cell-lookup constants */
+  bool ahead_empty;     /* skipping: the lookup of the current front's cell (made one segment ahead), */
+  float ahead_exit;     /* and where the ray leaves it (or the empty cube around it) */
+#endif
   vec4 block;           /* segments not yet folded into m.acc (composite_lib.glsl) */
   float remaining;      /* transmittance in front of the block: 1 - m.acc.a */
 #ifdef VOLRAY_PREINTEGRATED
@@ -66,15 +72,17 @@ bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m
   }
   seg.t_end = min(seg.t_end, visible.y);
   float t_visible = visible.x;
+  state.walk = macro_walk(ray);
 #  ifdef VOLRAY_PROXY_START
   float cell_exit_unused;
-  if (macro_cell_empty(ray, max(seg.front, visible.x), cell_exit_unused)) {
+  if (macro_cell_empty(state.walk, max(seg.front, visible.x), cell_exit_unused)) {
     /* The ray starts in empty space: its first visible cell is the nearest proxy face. Where
      * the proxy drew nothing (a sliver between pixel centres), march as without it. */
     t_visible = max(t_visible, proxy_start_t(ray, seg.dt));
   }
 #  endif
   jump_to_boundary(ray, segment_boundary_before(seg, t_visible), seg, state);
+  state.ahead_empty = macro_cell_empty(state.walk, seg.front, state.ahead_exit);
 #endif
   return true;
 }
@@ -82,17 +90,27 @@ bool march_begin(Ray ray, inout Segment seg, out MarchState state, inout March m
 int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout March m)
 {
 #ifdef VOLRAY_SKIPPING
+  /* The front's cell was looked up by the segment before (at its back), so this segment's sample does not wait
+   * for the fetch: on llvmpipe every lane runs every instruction of the loop whether its branch is taken or not,
+   * and the lookup made here cost 55 % of a plain segment, made ahead 33 % (tools/bench/skipping_speed.py). */
   if (seg.front >= state.occupied_until) {
-    float cell_exit;
-    if (macro_cell_empty(ray, seg.front, cell_exit)) {
-      /* The segments wholly inside the empty cell contribute exactly nothing. */
-      if (jump_to_boundary(ray, segment_boundary_before(seg, cell_exit), seg, state)) {
-        return STEP_JUMPED;
+    if (state.ahead_empty) {
+      /* The segments wholly inside the empty cells contribute exactly nothing. The one that leaves them is taken
+       * in this same call (its front is still inside them, so a call of its own would only find that out again):
+       * a jump costs no iteration of its own. */
+      if (jump_to_boundary(ray, segment_boundary_before(seg, state.ahead_exit), seg, state)) {
+        if (!(seg.front < seg.t_end)) {
+          return STEP_JUMPED;
+        }
+        seg.back = min(segment_boundary(seg, seg.k), seg.span.y); /* as segment_next takes it */
       }
     }
     else {
-      state.occupied_until = cell_exit;
+      state.occupied_until = state.ahead_exit;
     }
+  }
+  if (seg.back >= state.occupied_until) { /* the next front leaves the occupied cell: look its cell up now */
+    state.ahead_empty = macro_cell_empty(state.walk, seg.back, state.ahead_exit);
   }
 #endif
   float len = seg.back - seg.front;

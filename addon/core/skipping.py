@@ -17,7 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MacroGrid", "build_macro_grid", "occupancy", "occupied_bounds", "range_max_table"]
+__all__ = ["MacroGrid", "build_macro_grid", "occupancy", "occupied_bounds", "range_max_table", "empty_distance",
+           "EMPTY_DISTANCE_CAP"]
+
+#: The largest distance ``empty_distance`` gives: farther cells get this, less than theirs (safe: a smaller empty
+#: cube). It bounds the build to 16 growth passes (under 0.05 s for a 128^3 grid) and still passes 31 cells a lookup.
+EMPTY_DISTANCE_CAP = 16
 
 
 @dataclass(frozen=True)
@@ -115,6 +120,37 @@ def occupancy(grid: MacroGrid, lut_kappa: np.ndarray, lut_domain) -> np.ndarray:
     last = np.maximum(index(grid.maximum.ravel(), np.ceil), first)
     visible = _range_max(range_max_table(kappa), first, last) > 0.0
     return visible.reshape(grid.minimum.shape).astype(np.uint8)
+
+
+def empty_distance(occupancy_grid: np.ndarray, cap: int = EMPTY_DISTANCE_CAP) -> np.ndarray:
+    """Chebyshev distance in cells from each macro cell to the nearest visible one (0 on the visible cells, at most
+    ``cap``; ``cap`` everywhere when none is visible), uint8 zyx. Around a cell at distance ``k >= 1`` the cube of
+    ``2k - 1`` cells per axis is all empty: the shader passes over it with one lookup.
+
+    >>> occ = np.zeros((1, 1, 6), np.uint8); occ[0, 0, 1] = 1
+    >>> empty_distance(occ).ravel().tolist()
+    [1, 0, 1, 2, 3, 4]
+    >>> empty_distance(occ, cap=2).ravel().tolist()
+    [1, 0, 1, 2, 2, 2]
+    """
+    near = np.asarray(occupancy_grid, dtype=bool)
+    distance = np.full(near.shape, cap, dtype=np.uint8)
+    distance[near] = 0
+    for k in range(1, cap):  # grow the visible cells by one cell (a 3 x 3 x 3 max, one axis at a time) per k
+        if near.all() or not near.any():
+            break
+        grown = near.copy()
+        for axis in range(3):
+            step = grown.copy()
+            lead = [slice(None)] * 3
+            lag = [slice(None)] * 3
+            lead[axis], lag[axis] = slice(1, None), slice(None, -1)
+            step[tuple(lag)] |= grown[tuple(lead)]
+            step[tuple(lead)] |= grown[tuple(lag)]
+            grown = step
+        distance[grown & ~near] = k
+        near = grown
+    return distance
 
 
 def occupied_bounds(occupancy_grid: np.ndarray, cell: int, shape_zyx) -> tuple:

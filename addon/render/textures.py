@@ -119,10 +119,14 @@ def upload_scene_depth(depth: np.ndarray):
 
 
 def upload_occupancy(occupancy: np.ndarray):
-    """3D R8 texture of macro-cell occupancy (0/1), read with texelFetch (no filtering)."""
+    """3D R8 texture of the macro cells' distance to a visible one (``core.skipping.empty_distance`` / 255: 0 on
+    the visible cells), read with texelFetch (no filtering) by skipping_lib.glsl."""
     import gpu
 
+    from ..core import skipping
+
     cz, cy, cx = occupancy.shape
-    data = np.ascontiguousarray(occupancy, dtype=np.float32).ravel()
+    distance = skipping.empty_distance(occupancy, skipping.EMPTY_DISTANCE_CAP)
+    data = (distance.astype(np.float32) / np.float32(255.0)).ravel()  # R8: k / 255, read back as k
     texture = gpu.types.GPUTexture((cx, cy, cz), format="R8", data=gpu.types.Buffer("FLOAT", data.size, data))
     return texture

@@ -58,3 +58,22 @@ def test_occupancy_matches_brute_force_lut_scan():
 def test_empty_occupancy_gives_empty_bounds():
     lo, hi = occupied_bounds(np.zeros((2, 2, 2), np.uint8), 8, (16, 16, 16))
     assert all(a > b for a, b in zip(lo, hi))
+
+
+@pytest.mark.parametrize("cap", [1, 3, 16])
+def test_empty_distance_is_the_capped_chebyshev_distance_to_a_visible_cell(cap):
+    """Brute force: the shader passes the cube of 2k - 1 cells around a cell at distance k, so k must never exceed
+    the true distance (capped is safe, larger would skip visible cells)."""
+    rng = np.random.default_rng(cap)
+    for _ in range(12):
+        shape = tuple(int(s) for s in rng.integers(1, 10, size=3))
+        occ = (rng.random(shape) < rng.random() * 0.08).astype(np.uint8)
+        got = skipping.empty_distance(occ, cap)
+        visible = np.argwhere(occ)
+        cells = np.argwhere(np.ones(shape, bool))
+        if len(visible) == 0:
+            expected = np.full(len(cells), cap)
+        else:
+            expected = np.minimum(np.abs(cells[:, None, :] - visible[None]).max(axis=2).min(axis=1), cap)
+        assert got.dtype == np.uint8 and got.shape == occ.shape
+        assert got.ravel().tolist() == expected.tolist(), (shape, cap)
