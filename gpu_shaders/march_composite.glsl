@@ -6,8 +6,8 @@
  *   STEP_DONE at the early-termination opacity. m.depth = front of the segment where the
  *   opacity first reaches the depth threshold.
  * march_end: the last fold of the two-level sums (composite_lib.glsl) into m.acc.
- * Variants: VOLRAY_PREINTEGRATED (each segment from its front, midpoint and back values over the
- * full LUT: preint_lib.glsl), VOLRAY_SKIPPING (with
+ * Variants: VOLRAY_PREINTEGRATED (each segment from the field at its five quarter points over the full LUT:
+ * preint_lib.glsl), VOLRAY_SKIPPING (with
  * VOLRAY_PROXY_START), VOLRAY_SHADING, VOLRAY_GRADIENT_OPACITY, VOLRAY_BRICKED, VOLRAY_MIXTURE (channels and labels:
  * mixture_lib.glsl, plain sampling only). */
 
@@ -118,9 +118,13 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
    * partial first and last segments use their own midpoints), and so does the gradient. */
   float t_mid = 0.5 * (seg.front + seg.back);
 #ifdef VOLRAY_PREINTEGRATED
+  /* The field at the segment's quarter points (its front carried over): four linear pieces through its own values
+   * follow the kinks trilinear reconstruction has at every plane of voxel centres (preint_lib.glsl). */
+  float value_q1 = sample_volume(ray_point(ray, seg.front + 0.25 * len));
   float value_mid = sample_volume(ray_point(ray, t_mid));
+  float value_q3 = sample_volume(ray_point(ray, seg.front + 0.75 * len));
   float value_back = sample_volume(ray_point(ray, seg.back));
-  vec4 chat_tau = preintegrated_segment(state.front_point, state.value_front, value_mid, value_back, len);
+  vec4 chat_tau = preintegrated_segment_sampled(state.front_point, value_q1, value_mid, value_q3, value_back, len);
   float optical_depth = chat_tau.a;
   vec3 chat = chat_tau.rgb;
   state.value_front = value_back;

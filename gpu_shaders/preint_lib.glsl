@@ -83,15 +83,11 @@ vec4 tf_ramp(TfPoint a, TfPoint b)
   return vec4((kappa > 0.0) ? mean.rgb / kappa : lo_node.rgb, kappa);
 }
 
-/* One segment of length len from the field's values at its front (whose point the caller keeps), midpoint
- * and back: four linear ramps through the quadratic of the three samples at the quarter points (clamped to
- * their range, so empty space stays empty for skipping), composited front to back. Returns rgb = C / A and
- * a = the optical depth; front becomes the back's point for the next segment. */
-vec4 preintegrated_segment(inout TfPoint front, float v_front, float v_mid, float v_back, float len)
+/* One segment of length len cut into four linear ramps of values at its quarter points: values[j] is the field
+ * at (j + 1) / 4 of the segment (its front is front's value, kept by the caller), the ramps composited front to
+ * back. Returns rgb = C / A and a = the optical depth; front becomes the back's point for the next segment. */
+vec4 preintegrated_quarters(inout TfPoint front, float values[4], float len)
 {
-  float low = min(min(v_front, v_mid), v_back), high = max(max(v_front, v_mid), v_back);
-  float values[4] = float[4](clamp((3.0 * v_front + 6.0 * v_mid - v_back) * 0.125, low, high), v_mid,
-                             clamp((-v_front + 6.0 * v_mid + 3.0 * v_back) * 0.125, low, high), v_back);
   vec3 colour = vec3(0.0);
   vec3 first = vec3(0.0);
   float transmitted = 1.0, depth = 0.0;
@@ -110,4 +106,13 @@ vec4 preintegrated_segment(inout TfPoint front, float v_front, float v_mid, floa
   front = a;
   float total = segment_opacity(depth);
   return vec4((total > 0.0) ? colour / total : first, depth);
+}
+
+/* The field sampled at the segment's five quarter points (front carried over, four fetches per segment): the
+ * ramps follow the trilinear field itself, kinks at voxel planes included, and stay in the values it takes
+ * there (empty space stays empty for skipping). */
+vec4 preintegrated_segment_sampled(inout TfPoint front, float v_q1, float v_mid, float v_q3, float v_back, float len)
+{
+  float values[4] = float[4](v_q1, v_mid, v_q3, v_back);
+  return preintegrated_quarters(front, values, len);
 }

@@ -15,10 +15,11 @@ form, wider ramps as prefix differences (stored as float32 hi + lo pairs so the 
 of the differences). Along a ramp of length ``l`` the optical depth is ``l * mean kappa``: exact, at
 the full resolution of the LUT, with no table floor.
 
-A segment ``[front, back]`` (``segment_integral``) is integrated from three samples of the field,
-at its front (carried over from the previous segment), midpoint and back: the quadratic through
-them, evaluated at the quarter points and clamped to the three samples' range, cuts it into four
-linear ramps; each ramp's optical depth is exact, its colour is the kappa-weighted mean of Chat
+A segment ``[front, back]`` is integrated from the field sampled at its five quarter points
+(``segment_integral_sampled``, what the shader does; the front carried over from the previous segment),
+or from three samples, front, midpoint and back, through the quadratic at the quarter points clamped to
+their range (``segment_integral``: it misses the kinks of trilinear reconstruction, kept to show so).
+Either cuts it into four linear ramps; each ramp's optical depth is exact, its colour is the kappa-weighted mean of Chat
 over it (the self-attenuation *inside* a quarter is left out), and the quarters are composited
 front to back. Error (smooth field and TF, step ``h``): the value model is second order (the
 quadratic's error is O(h^3), the clamp acts only within O(h) of an extremum along the ray), and
@@ -38,7 +39,7 @@ import numpy as np
 from .segment_optics import segment_opacity
 
 __all__ = ["KAPPA_CAP", "PreintegrationTable", "build_preintegration_table", "preintegrated_lookup",
-           "quarter_values", "segment_integral"]
+           "quarter_values", "segment_integral", "segment_integral_sampled", "quarter_positions"]
 
 #: Extinction (per world unit) above which the table stores this instead: a segment longer than
 #: 80 / 2^96 (1e-27 world units) is opaque at either value, and the float32 prefix sums and products
@@ -298,8 +299,59 @@ def segment_integral(table: PreintegrationTable, front, middle, back, length):
     >>> float(tau), rgb.round(12).tolist()
     (0.5, [0.5, 0.5, 0.5])
     """
-    nodes = [_point(table, v) for v in quarter_values(front, middle, back)]
-    quarter = np.asarray(length, dtype=np.float64) / PIECES
+    return _quarters(table, quarter_values(front, middle, back), length)
+
+
+def quarter_positions(front, back):
+    """The five points ``front + k / 4 (back - front)``, ``k = 0 .. 4``, at which ``segment_integral_sampled``
+    takes the field (the shader: ``seg.front + 0.25 * len`` and so on; front and back are the segment's own).
+
+    >>> [float(t) for t in quarter_positions(1.0, 3.0)]
+    [1.0, 1.5, 2.0, 2.5, 3.0]
+    """
+    f, b = np.asarray(front, dtype=np.float64), np.asarray(back, dtype=np.float64)
+    return tuple(f + (k / PIECES) * (b - f) if 0 < k < PIECES else (f if k == 0 else b) for k in range(PIECES + 1))
+
+
+def segment_integral_sampled(table: PreintegrationTable, values, length):
+    """Pre-integrated segments from the field *sampled* at their five quarter points (``quarter_positions``):
+    four linear ramps through the field's own values, each integrated as in ``segment_integral``.
+
+    The quadratic through three samples misses the kinks of trilinear reconstruction (one at every plane of voxel
+    centres a segment crosses): on the CT phantom at step 1/2 voxel it is 3.95e-3 off against 1.49e-3 sampled. The
+    sampled values are the field's, so they stay in the range it takes on the segment (skipping stays exact).
+
+    Parameters
+    ----------
+    table : PreintegrationTable
+    values : sequence of 5 array_like
+        Field values at ``0, 1/4, 1/2, 3/4, 1`` of each segment (same shapes).
+    length : array_like
+        Segment lengths (world units).
+
+    Returns
+    -------
+    rgb, tau : as ``segment_integral``.
+
+    Examples
+    --------
+    A field with a kink at a quarter point (values 0, 1, 0.5, 0, 0 against a quadratic's guess) is integrated
+    exactly: kappa = v, so the optical depth is the field's mean times the length.
+
+    >>> t = build_preintegration_table(np.ones((2, 3)), np.array([0.0, 1.0]))
+    >>> float(segment_integral_sampled(t, [0.0, 1.0, 0.5, 0.0, 0.0], 4.0)[1])
+    1.5
+    """
+    if len(values) != PIECES + 1:
+        raise ValueError(f"need {PIECES + 1} values per segment (its quarter points), got {len(values)}")
+    return _quarters(table, values, length)
+
+
+def _quarters(table: PreintegrationTable, values, length):
+    """Linear ramps between successive ``values`` (equal shares of ``length``), composited front to back: ``(rgb,
+    tau)`` as the shader's ``preintegrated_quarters``."""
+    nodes = [_point(table, v) for v in values]
+    quarter = np.asarray(length, dtype=np.float64) / (len(values) - 1)
     colour, transmitted, depth = 0.0, 1.0, 0.0
     first = None
     for a, b in zip(nodes[:-1], nodes[1:]):

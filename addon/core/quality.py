@@ -41,12 +41,14 @@ ORDER_RANGE = (0.5, 3.0)
 @dataclass(frozen=True)
 class QualitySetting:
     """One way to march: the step in voxels, plain or pre-integrated compositing, the early-termination opacity,
-    and whether the trilinear filter is the exact float32 one (``exact_filter``) instead of the hardware's."""
+    whether the trilinear filter is the exact float32 one (``exact_filter``) instead of the hardware's, and whether
+    empty space is skipped (``skipping``: it changes no pixel, only the time; a renderer without it ignores it)."""
 
     step_voxels: float
     preintegrated: bool
     early_termination: float
     exact_filter: bool = False
+    skipping: bool = True
 
     @property
     def method(self) -> str:
@@ -54,7 +56,7 @@ class QualitySetting:
 
     def describe(self) -> str:
         return (f"{self.method}, step {self.step_voxels:.4g} voxel, early termination {self.early_termination:.6g}"
-                + (", exact filtering" if self.exact_filter else ""))
+                + (", exact filtering" if self.exact_filter else "") + ("" if self.skipping else ", no skipping"))
 
 
 @dataclass
@@ -71,6 +73,7 @@ class QualityChoice:
     check_seconds: float = 0.0  # the full frames drawn to certify the chosen one, beside it (ray casting)
     note: str = ""
     trusted: bool = True  # False: the probes showed a bias no step estimate sees (the methods disagree)
+    certify_order: float = None  # the order the frame's certificate uses: the lower of the last two observed
 
     def describe(self) -> str:
         verdict = "certified" if self.certified else "NOT met"
@@ -84,7 +87,7 @@ class QualityChoice:
                 "max_error_certified": self.certified, "max_error_order": self.order,
                 "max_error_method": self.setting.method, "max_error_step_voxels": self.setting.step_voxels,
                 "max_error_early_termination": self.setting.early_termination,
-                "max_error_exact_filter": self.setting.exact_filter,
+                "max_error_exact_filter": self.setting.exact_filter, "max_error_skipping": self.setting.skipping,
                 "max_error_probes": len(self.probes), "max_error_search_seconds": self.search_seconds,
                 "max_error_check_seconds": self.check_seconds,
                 "max_error_summary": self.describe()}
@@ -243,7 +246,9 @@ def choose_quality(probe, target: float, *, methods=(False, True), start_step: f
         fitted = _error_at(search.diffs[-1], order) * (step / search.steps[-2]) ** order if search.diffs else 0.0
         choice = QualityChoice(target, QualitySetting(step, preintegrated, early_termination, exact_filter),
                                fitted + bias,
-                               fitted + bias <= target, order)
+                               fitted + bias <= target, order,
+                               certify_order=min(order, _order(search.diffs[:-1])) if len(search.diffs) >= 3
+                               else order)
         candidates[preintegrated] = (_predicted_seconds(search, step), choice)
     if candidates:
         best = min(candidates.values(), key=lambda entry: entry[0])
@@ -291,33 +296,66 @@ def _richardson(difference: float, ratio: float, order: float) -> float:
     return difference / (ratio ** order - 1.0)
 
 
-def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step: float = 0.001):
+def _faster_skipping(render, setting: QualitySetting, coarse):
+    """``(setting with the faster skipping, seconds spent)``, from the frame at twice its step: the one drawn
+    (``coarse``) and three more, the two ways alternating, medians of two."""
+    times = {setting.skipping: [float(getattr(coarse, "seconds", 0.0))], not setting.skipping: []}
+    spent = 0.0
+    for skipping in (not setting.skipping, setting.skipping, not setting.skipping):
+        seconds = float(getattr(render(replace(setting, step_voxels=2.0 * setting.step_voxels, skipping=skipping)),
+                            "seconds", 0.0))
+        times[skipping].append(seconds)
+        spent += seconds
+    faster = min(times, key=lambda key: (float(np.median(times[key])), key != setting.skipping))
+    return replace(setting, skipping=faster), spent
+
+
+def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step: float = 0.001,
+                  check_skipping: bool = False):
     """Render the chosen setting at full size and certify it on every pixel; returns ``(result, choice)``.
 
     ``render(setting)`` draws the whole frame (``.color``). The frame at step ``s`` is compared with one at ``2 s``
-    (half its cost); the Richardson estimate uses the order the probes observed on this frame, clipped to [1, 3].
-    Over the target, the step shrinks by the estimate's ratio (at least halved) and the frame is drawn again,
-    compared with the previous one. ``choice.estimate`` becomes the full frame's.
+    (half its cost); the Richardson estimate uses the order the probes observed on this frame, the lower of their
+    last two (``certify_order``: the pair ``s, 2 s`` usually lies above the probes' finest, where the order may
+    still be lower), clipped to [1, 3].
+    Over the target, the step shrinks by what the estimate asks for (``0.9 (budget / e)^(1/p)``, between 1/4 and
+    0.9 of it) and the frame is drawn again. Each estimate compares frames at least 2x apart in step: where the
+    step is at least halved, the previous frame is the coarse one; where it shrinks less, a frame at twice the new
+    step is drawn beside it (half its cost) rather than settling for half the step, up to 2x finer than needed.
+    ``choice.estimate`` becomes the full frame's.
+
+    ``check_skipping``: the frame at ``2 s`` is also drawn with empty-space skipping toggled, twice each way
+    (alternating); the faster (median) is kept. Skipping changes no pixel, but on a dense volume it only costs
+    (1.3 to 1.5x on the benchmark's box and ramp at 512 x 512, llvmpipe) and the probes' lattice does not predict
+    the full frame's time. Only for a ``render`` that honours ``setting.skipping``.
     """
     setting, target = choice.setting, choice.target
     bias = 1.0 - setting.early_termination
-    order = float(np.clip(choice.order, 1.0, 3.0))
+    order = float(np.clip(choice.order if choice.certify_order is None else choice.certify_order, 1.0, 3.0))
     budget = max(target - bias, 0.0)
     result = render(setting)
     coarse = render(replace(setting, step_voxels=2.0 * setting.step_voxels))
     ratio, check_seconds = 2.0, float(getattr(coarse, "seconds", 0.0))
+    if check_skipping:
+        setting, seconds = _faster_skipping(render, setting, coarse)
+        check_seconds += seconds
     for attempt in range(max_retries + 1):
         step_error = _richardson(_max_diff(result.color, coarse.color), ratio, order)
         if step_error <= budget or attempt == max_retries:
             break
-        # at most half the step: the previous frame is then the coarse one of a pair at least 2x apart (a closer
-        # pair divides its difference by r^p - 1, near zero, and amplifies the sign changes of the error)
-        factor = float(np.clip(0.9 * (budget / step_error) ** (1.0 / order), 0.25, 0.5))
+        factor = float(np.clip(0.9 * (budget / step_error) ** (1.0 / order), 0.25, 0.9))
         if setting.step_voxels * factor < min_step:  # no finer step is taken: the estimate stands, not met
             break
         setting = replace(setting, step_voxels=setting.step_voxels * factor)
         check_seconds += float(getattr(result, "seconds", 0.0))
-        coarse, result, ratio = result, render(setting), 1.0 / factor
+        if factor <= 0.5:
+            # the previous frame is the coarse one of a pair at least 2x apart (a closer pair divides its
+            # difference by r^p - 1, near zero, and amplifies the sign changes of the error)
+            coarse, result, ratio = result, render(setting), 1.0 / factor
+        else:
+            result = render(setting)
+            coarse, ratio = render(replace(setting, step_voxels=2.0 * setting.step_voxels)), 2.0
+            check_seconds += float(getattr(coarse, "seconds", 0.0))
     estimate = step_error + bias
     note = choice.note if estimate <= target else (choice.note + "; " if choice.note else "") + (
         f"the full frame's estimate {estimate:.3g} is over the target after {max_retries} refinements")

@@ -56,7 +56,7 @@ import numpy as np
 from .camera import pixel_rays, ray_box_intersect, safe_reciprocal, world_rays_to_texture
 from .choices import RENDER_MODES, ids
 from .clipping import box_chord, clip_interval, split_interval, texture_cuts
-from .preintegration import segment_integral
+from .preintegration import quarter_positions, segment_integral_sampled
 from .segment_optics import composite_front_to_back, segment_opacity
 from .transfer_function import Lut
 
@@ -1068,13 +1068,11 @@ def _stepped_piece(array, rays, t_start, t_end, dt, jitter, classify, table, inf
         rgb, kappa = _classify(classify, middle)
         opacity = segment_opacity(kappa * length)
         info.samples += int(np.count_nonzero(length))
-    else:
-        front = _sample_values(array, rays, local, edges[:, :-1])
-        back = _sample_values(array, rays, local, edges[:, 1:])
-        middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
-        rgb, tau = segment_integral(table, front, middle, back, length)
+    else:  # the field at each segment's quarter points, as the shader takes it (its front shared with the last back)
+        values = [_sample_values(array, rays, local, t) for t in quarter_positions(edges[:, :-1], edges[:, 1:])]
+        rgb, tau = segment_integral_sampled(table, values, length)
         opacity = segment_opacity(tau)
-        info.samples += 3 * int(np.count_nonzero(length))
+        info.samples += 5 * int(np.count_nonzero(length))
     info.segments += int(np.count_nonzero(length))
     return composite_front_to_back(rgb * opacity[..., None], opacity)
 
@@ -1092,7 +1090,7 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
         Offset ``j`` in ``[0, 1)`` of the first boundary, per ray (broadcast to the rays' shape).
     table : PreintegrationTable, optional
         Pre-integrate with this table (``core.preintegration``: any step) instead of plain midpoint sampling:
-        each segment from its front, midpoint and back values, as the shader does.
+        each segment from the field at its five quarter points, as the shader does.
     clipping : core.clipping.Clipping, optional
         Clip planes and crop box (world space), as ``render_rays_reference``.
 

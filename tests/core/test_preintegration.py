@@ -227,3 +227,33 @@ def test_validation():
         build_preintegration_table(rgb, kappa, lo=1.0, hi=1.0)
     with pytest.raises(ValueError, match="finite"):
         build_preintegration_table(rgb, np.where(kappa > 1, np.inf, kappa))
+
+
+def test_sampled_quarters_follow_a_kinked_field_that_the_quadratic_misses():
+    """A field with a kink inside the segment (trilinear reconstruction kinks at every plane of voxel centres):
+    sampled at its quarter points, the optical depth is exact where the kink sits on one, and over kinks anywhere
+    less than 0.6x the quadratic's error on average; fed the quadratic's own values, the sampled rule is
+    ``segment_integral``."""
+    from volray.addon.core.preintegration import quarter_positions, segment_integral_sampled
+
+    table = build_preintegration_table(np.tile([[0.2, 0.5, 0.9]], (257, 1)), np.linspace(0.0, 3.0, 257))
+    errors = {"sampled": [], "quadratic": []}
+    for kink in np.linspace(0.05, 0.95, 19):
+        def field(x, kink=kink):
+            return np.where(x < kink, x / kink, 1.0 - 0.8 * (x - kink) / (1.0 - kink))
+
+        exact = 3.0 * (0.5 * kink + 0.6 * (1.0 - kink)) * 0.5  # kappa = 3 v (its mean: two trapezoids), length 0.5
+        sampled = segment_integral_sampled(table, [field(t) for t in quarter_positions(0.0, 1.0)], 0.5)[1]
+        quadratic = segment_integral(table, field(0.0), field(0.5), field(1.0), 0.5)[1]
+        errors["sampled"].append(abs(sampled - exact))
+        errors["quadratic"].append(abs(quadratic - exact))
+        if min(abs(kink - q) for q in (0.25, 0.5, 0.75)) < 1e-9:  # a kink on a quarter point: exact
+            assert abs(sampled - exact) < 1e-8 < abs(quadratic - exact)
+    assert np.mean(errors["sampled"]) < 0.6 * np.mean(errors["quadratic"])
+    rng = np.random.default_rng(5)
+    front, middle, back = rng.uniform(0, 1, (3, 50))
+    rgb_a, tau_a = segment_integral(table, front, middle, back, 0.3)
+    rgb_b, tau_b = segment_integral_sampled(table, quarter_values(front, middle, back), 0.3)
+    assert np.array_equal(tau_a, tau_b) and np.array_equal(rgb_a, rgb_b)
+    with pytest.raises(ValueError, match="5 values"):
+        segment_integral_sampled(table, [front, back], 0.3)

@@ -164,3 +164,81 @@ def test_disagreeing_methods_without_a_converged_plain_are_never_certified():
     assert not choice.certified and not choice.trusted and "neither can be trusted" in choice.note
     _result, final = certify_frame(probe, choice)
     assert not final.certified  # the full frame's small step estimate does not make it trusted
+
+
+def test_the_certificate_refines_the_step_by_what_the_estimate_asks_not_by_half():
+    """The full frame is 1.5x worse than the probes: a step 0.8x the probes' choice meets the target. Halving it
+    (what the certificate did) would take 2x the samples needed; the refined step is within 0.7x of the largest
+    step that meets the target, and the estimate still compares frames 2x apart."""
+    from volray.addon.core.quality import certify_frame
+
+    probe, _true_error, _calls = law(0.01 / 1.5, 2.0, 0.01 / 1.5, 2.0)
+    full, true_error, calls = law(0.01, 2.0, 0.01, 2.0)
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    assert true_error(choice.setting) > 1e-3
+    _result, certified = certify_frame(full, choice)
+    bias = 1 - choice.setting.early_termination
+    needed = ((1e-3 - bias) / (0.01 * np.abs(PATTERN).max())) ** 0.5
+    assert certified.certified and true_error(certified.setting) <= 1e-3
+    assert certified.setting.step_voxels >= 0.7 * needed
+    assert certified.setting.step_voxels > 0.5 * choice.setting.step_voxels
+    assert certified.estimate >= 0.9 * true_error(certified.setting)
+    final = certified.setting.step_voxels
+    assert any(abs(s.step_voxels - 2 * final) < 1e-12 for s in calls)  # its pair: the frame at twice its step
+
+
+def test_the_certificate_is_not_optimistic_where_the_order_still_rises_at_the_probes_finest_steps():
+    """Error C s^3 / (s + 0.3): order 2 at coarse steps rising to 3 at fine ones (pre-integration on the CT
+    phantom: 1.6 at steps 1 to 1/2, 2.1 at 1/2 to 1/4). The frame's pair s, 2 s lies above the probes' finest
+    pair, where the order is lower: with the finest order the estimate was below the true error (the CT phantom
+    at 1e-3: 8.6e-4 estimated, 1.17e-3 measured); the lower of the last two keeps it above."""
+    from volray.addon.core.quality import certify_frame
+
+    def make(scale):
+        calls = []
+
+        def render(setting):
+            s = setting.step_voxels
+            calls.append(setting)
+            color = EXACT + scale * 0.05 * s**3 / (s + 0.3) * PATTERN
+            return SimpleNamespace(color=color, seconds=1.0 / s, samples=int(100 / s))
+
+        return render, calls
+
+    def true_error(setting, scale):
+        s = setting.step_voxels
+        return scale * 0.05 * s**3 / (s + 0.3) * np.abs(PATTERN).max() + (1.0 - setting.early_termination)
+
+    for target in (1 / 255, 1e-3, 3e-4):
+        probe, _calls = make(1.0 / 1.6)  # the frame's worst pixel is worse than the probes'
+        full, _calls = make(1.0)
+        choice = choose_quality(probe, target, methods=(False,))
+        assert choice.certify_order < choice.order
+        _result, certified = certify_frame(full, choice)
+        assert certified.certified and true_error(certified.setting, 1.0) <= target
+        assert certified.estimate >= true_error(certified.setting, 1.0)
+
+
+@pytest.mark.parametrize("skip_cost", [0.7, 1.4])
+def test_the_certificate_keeps_skipping_only_where_it_is_faster(skip_cost):
+    """Skipping changes no pixel; on a dense volume it only costs. ``check_skipping`` times the frame at twice the
+    step both ways and keeps the faster; without it the setting's own is kept."""
+    from volray.addon.core.quality import certify_frame
+
+    probe, true_error, _calls = law(0.01, 2.0, 0.01, 2.0)
+    full, _true_error, calls = law(0.01, 2.0, 0.01, 2.0)
+
+    def render(setting):
+        result = full(setting)
+        result.seconds *= skip_cost if setting.skipping else 1.0
+        return result
+
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    assert choice.setting.skipping
+    result, certified = certify_frame(render, choice, check_skipping=True)
+    assert certified.setting.skipping == (skip_cost < 1.0) and certified.certified
+    assert true_error(certified.setting) <= 1e-3
+    assert {s.skipping for s in calls} == {True, False}
+    assert ("no skipping" in certified.setting.describe()) == (skip_cost > 1.0)
+    _result, kept = certify_frame(render, choice)
+    assert kept.setting.skipping

@@ -23,6 +23,10 @@ from .scenes import cast_storage, scene_camera
 
 DEFAULT_ET = 1.0 - 0.5 / 255.0
 STEPS = (2.0, 1.0, 0.5, 0.25, 0.125)
+#: The frames of the last ``run_scene`` call, ``(method name, step) -> frame()``: ``max_error`` times the fastest
+#: swept setting that met its target again, interleaved with the chosen one (the machine's load changes between the
+#: sweep and the ``--max-error`` frames, minutes apart: 2x on the CT phantom at 512 x 512).
+LAST_FRAMES: dict = {}
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
 
     view, proj = scene_camera(scene, width, height)
     records = []
+    LAST_FRAMES.clear()
     for method in methods:
         array, tf, storage_info = scene.array, scene.tf, {"dtype": str(scene.array.dtype)}
         if method.storage:
@@ -136,6 +141,7 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
             if method.mode != "fetch_only":
                 record["error"] = bench_error(_lattice(result.color, stride), reference)
             records.append(record)
+            LAST_FRAMES[method.name, step_voxels] = entry["frame"]
             e = record["error"]
             log(f"  {scene.name:7s} {method.name:24s} step {step_voxels:5.3g}  {stats['median'] * 1e3:8.1f} ms  "
                 f"(cpu {record['cpu_time']['median'] * 1e3:8.1f} ms)  "

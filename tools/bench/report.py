@@ -263,7 +263,9 @@ def equal_error_rows(results: dict, targets=EQUAL_ERROR_TARGETS) -> list:
 
 def max_error_rows(results: dict) -> list:
     """Per ``--max-error`` record: its measured error and times beside the fastest swept VolRay setting (of the
-    same scene and size, any method but fetch-only) whose measured max error met the same target.
+    same scene and size, any method but fetch-only) whose measured max error met the same target. Where the record
+    timed that setting again, interleaved with its own frames (``fastest_swept``), that time is the one compared
+    (the same load; the sweep's is kept as ``fastest_seconds_sweep``).
 
     >>> sweep = [{"renderer": "volray", "scene": "a", "method": "m", "width": 8, "step_voxels": s,
     ...           "time": {"median": t}, "error": {"max_abs": e}} for s, t, e in ((1, 1.0, 0.1), (0.5, 2.0, 0.01))]
@@ -273,6 +275,10 @@ def max_error_rows(results: dict) -> list:
     >>> row = max_error_rows({"records": sweep, "max_error": chosen})[0]
     >>> row["fastest_seconds"], row["ratio_frame"], row["ratio_with_search"], row["meets_target"]
     (2.0, 0.75, 1.0, True)
+    >>> chosen[0]["fastest_swept"] = {"method": "m", "step_voxels": 0.5, "time": {"median": 1.2}}
+    >>> row = max_error_rows({"records": sweep, "max_error": chosen})[0]
+    >>> row["fastest_seconds"], row["fastest_seconds_sweep"], row["ratio_frame"], row["fastest_retimed"]
+    (1.2, 2.0, 1.25, True)
     """
     rows = []
     for rec in results.get("max_error", []):
@@ -282,12 +288,18 @@ def max_error_rows(results: dict) -> list:
                and r["error"]["max_abs"] <= target]
         fastest = min(met, key=lambda r: r["time"]["median"]) if met else None
         seconds, search = rec["time"]["median"], rec["search_seconds"] + rec.get("check_seconds", 0.0)
-        best = fastest["time"]["median"] if fastest else None
+        swept = fastest["time"]["median"] if fastest else None
+        # timed again beside the chosen frames (max_error.run_max_error), where it was: the same load for both
+        again = (rec.get("fastest_swept") or {}).get("time")
+        best = again["median"] if (fastest and again) else swept
         rows.append({"scene": rec["scene"], "width": rec["width"], "target": target,
                      "measured": rec["error"]["max_abs"], "meets_target": rec["error"]["max_abs"] <= target,
                      "chosen": f"{'pre-integrated' if rec['settings']['preintegrated'] else 'plain'}, step "
-                               f"{rec['step_voxels']:.3g}", "seconds": seconds, "search_seconds": search,
-                     "fastest_seconds": best,
+                               f"{rec['step_voxels']:.3g}"
+                               + (", no skipping" if rec["settings"].get("skipping") is False else ""),
+                     "seconds": seconds, "search_seconds": search,
+                     "fastest_seconds": best, "fastest_seconds_sweep": swept,
+                     "fastest_retimed": bool(fastest and again),
                      "fastest_method": f"{fastest['method']} step {fastest['step_voxels']:g}" if fastest else None,
                      "ratio_frame": seconds / best if best else None,
                      "ratio_with_search": (seconds + search) / best if best else None})
@@ -414,7 +426,8 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
         lines += ["## Error-bounded quality (`--max-error`)", "",
                   "VolRay chose step and method from probes on every 4th pixel (`addon/core/quality.py`); the "
                   "full frame's max error is measured against the float64 reference. Beside it, the fastest swept "
-                  "setting whose measured max error met the same target (found only by rendering every setting).",
+                  "setting whose measured max error met the same target (found only by rendering every setting), timed "
+                  "again with its frames interleaved with the chosen setting's (the same load).",
                   "", "| scene | size | target | chosen | measured | frame (ms) | search (ms) | fastest swept (ms) "
                   "| ratio (frame) | ratio (with search) |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- "
                   "| --- |"]

@@ -164,10 +164,14 @@ def main(argv=None) -> int:
             ref, _ref_info = refs[n, size]
             stride = stride_for(size)
             log(f"VolRay: scene {n} ({scene.title}) at {size}x{size}")
-            records += run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride: methods.run_scene(
+            sweep = run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride: methods.run_scene(
                 scene, ref, methods.methods_for(scene, quick), size, size, runs, warmup, stride, log))
-            max_error_records += run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride:
-                                            max_error.run_max_error(scene, ref, size, size, stride, runs, log=log))
+            records += sweep
+            # the fastest swept setting meeting each target is timed again beside the chosen one (same load)
+            max_error_records += run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride, sweep=sweep:
+                                            max_error.run_max_error(scene, ref, size, size, stride, runs, log=log,
+                                                                    sweep=sweep, frames=methods.LAST_FRAMES))
+            methods.LAST_FRAMES.clear()
             if scene.exact is not None and size == sizes[0]:
                 from volray.addon.core.camera import pixel_rays
 
