@@ -65,5 +65,6 @@ void main()
   }
 #endif
   out_color = m.acc;
-  out_aux = vec4(m.depth, m.samples, m.truncated ? 1.0 : 0.0, 0.0);
+  /* Depth out as world distance from the near plane, as every caller reads it (-1: no hit). */
+  out_aux = vec4((m.depth > NO_DEPTH) ? m.depth - ray.t_near : -1.0, m.samples, m.truncated ? 1.0 : 0.0, 0.0);
 }

@@ -14,9 +14,12 @@
  * A mode's march_*.glsl defines MarchState and those three functions, nothing of the loop.
  * Segments are cut at seg.span.x + (k + jitter) * dt (docs/CONVENTIONS.md). */
 
+/* March.depth where nothing was hit (t may be negative: rays start at the near plane, t_near <= 0). */
+#define NO_DEPTH -3.0e38
+
 struct March {
   vec4 acc;       /* premultiplied colour, opacity */
-  float depth;    /* world t of the first significant hit, -1 if none */
+  float depth;    /* the ray's t at the first significant hit, NO_DEPTH if none */
   float samples;  /* segments marched (jumps over empty cells are not samples) */
   bool truncated; /* stopped by the iteration cap, not by the ray's end or full opacity */
   bool done;      /* the result is final (full opacity, surface found): later pieces are not marched */
@@ -27,7 +30,7 @@ struct March {
 
 March march_init()
 {
-  return March(vec4(0.0), -1.0, 0.0, false, false, 0, 0, vec4(0.0));
+  return March(vec4(0.0), NO_DEPTH, 0.0, false, false, 0, 0, vec4(0.0));
 }
 
 #define STEP_NEXT 0   /* the segment is done: go on to the next one */

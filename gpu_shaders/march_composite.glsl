@@ -154,7 +154,7 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
     composite_fold(m.acc, state.block, state.remaining);
   }
   float opacity = m.acc.a + state.block.a;
-  if (m.depth < 0.0 && opacity >= params.frame.w) {
+  if (!(m.depth > NO_DEPTH) && opacity >= params.frame.w) {
     m.depth = seg.front;
   }
   return (opacity >= params.march.z) ? STEP_DONE : STEP_NEXT;

@@ -1,11 +1,13 @@
-/* Ray setup: pixel ray in world space, mapped to texture space with the same parameter t
- * (world distance from the near-plane point), and a robust ray/box intersection. */
+/* Ray setup: pixel ray in world space and in texture space with the same parameter t (world
+ * distance from the ray's origin, mu of the way from the near to the far plane: params), and a
+ * robust ray/box intersection. */
 
 struct Ray {
   vec3 origin_tx; /* texture-space point at t = 0 */
   vec3 dir_tx;    /* texture-space displacement per world unit */
   vec3 dir_ws;    /* unit world direction (for shading) */
-  vec3 near_ws;   /* world point at t = 0 (on the near plane) */
+  vec3 origin_ws; /* world point at t = 0 */
+  float t_near;   /* the near plane's t (<= 0): rays start there at the earliest */
 };
 
 vec2 pixel_ndc(vec2 frag_coord)
@@ -15,14 +17,15 @@ vec2 pixel_ndc(vec2 frag_coord)
 
 Ray pixel_ray(vec2 ndc)
 {
-  vec3 near_ws = params.near_origin.xyz + ndc.x * params.near_dx.xyz + ndc.y * params.near_dy.xyz;
-  vec3 dir_ws = params.dir_origin.xyz + ndc.x * params.dir_dx.xyz + ndc.y * params.dir_dy.xyz;
-  dir_ws = normalize(dir_ws);
+  vec3 chord_ws = params.dir_origin.xyz + ndc.x * params.dir_dx.xyz + ndc.y * params.dir_dy.xyz;
+  vec3 chord_tx = params.dir_tx.xyz + ndc.x * params.dir_tx_dx.xyz + ndc.y * params.dir_tx_dy.xyz;
+  float inv_length = inversesqrt(dot(chord_ws, chord_ws));
   Ray ray;
-  ray.origin_tx = (params.world_to_texture * vec4(near_ws, 1.0)).xyz;
-  ray.dir_tx = mat3(params.world_to_texture) * dir_ws;
-  ray.dir_ws = dir_ws;
-  ray.near_ws = near_ws;
+  ray.origin_tx = params.origin_tx.xyz + ndc.x * params.origin_tx_dx.xyz + ndc.y * params.origin_tx_dy.xyz;
+  ray.dir_tx = chord_tx * inv_length;
+  ray.dir_ws = chord_ws * inv_length;
+  ray.origin_ws = params.origin_ws.xyz + ndc.x * params.origin_ws_dx.xyz + ndc.y * params.origin_ws_dy.xyz;
+  ray.t_near = -params.origin_ws.w / inv_length;
   return ray;
 }
 
@@ -48,7 +51,7 @@ vec2 ray_aabb(Ray ray, vec3 lo, vec3 hi)
   vec3 t1 = (hi - ray.origin_tx) * inv;
   vec3 tmin = min(t0, t1);
   vec3 tmax = max(t0, t1);
-  float t_enter = max(max(tmin.x, tmin.y), max(tmin.z, 0.0));
+  float t_enter = max(max(tmin.x, tmin.y), max(tmin.z, ray.t_near));
   float t_exit = min(min(tmax.x, tmax.y), tmax.z);
   return vec2(t_enter, t_exit);
 }

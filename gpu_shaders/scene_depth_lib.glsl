@@ -1,7 +1,7 @@
 /* Opaque scene geometry in front of the volume (viewport overlay): rays end at the depth
  * buffer. Compiled in only when a depth texture is given. */
 
-/* World distance along the ray to the opaque surface of this pixel; huge where there is none. */
+/* The ray's t at the opaque surface of this pixel; huge where there is none. */
 float scene_depth_t(Ray ray, vec2 ndc)
 {
   float depth = texelFetch(scene_depth_tx, ivec2(gl_FragCoord.xy), 0).r;
@@ -9,5 +9,5 @@ float scene_depth_t(Ray ray, vec2 ndc)
     return 3.0e38;
   }
   vec4 p = params.ndc_to_world * vec4(ndc, 2.0 * depth - 1.0, 1.0);
-  return dot(p.xyz / p.w - ray.near_ws, ray.dir_ws);
+  return dot(p.xyz / p.w - ray.origin_ws, ray.dir_ws);
 }

@@ -2,13 +2,21 @@
  * Mirrored on the CPU by addon/render/params.py (ctypes, std140); a test checks the size. */
 struct VolrayParams {
   /* Ray generation, affine in NDC (x, y): computed on the CPU in float64, so the float32
-   * shader never inverts a projection matrix (far/near ratios lose digits there). */
-  vec4 near_origin; /* world point on the near plane at NDC (0, 0) */
-  vec4 near_dx;     /* d(near point) / d(ndc x) */
-  vec4 near_dy;     /* d(near point) / d(ndc y) */
-  vec4 dir_origin;  /* far point - near point at NDC (0, 0), world */
+   * shader never inverts a projection matrix (far/near ratios lose digits there) nor maps a point
+   * by a matrix. t = 0 is each ray's point mu of the way from the near to the far plane, where
+   * the central ray passes the volume's centre (render/params.py _pack_rays), so t stays small. */
+  vec4 origin_ws;    /* xyz: world point at t = 0 at NDC (0, 0); w: mu */
+  vec4 origin_ws_dx; /* d(origin) / d(ndc x) */
+  vec4 origin_ws_dy; /* d(origin) / d(ndc y) */
+  vec4 dir_origin;   /* far point - near point at NDC (0, 0), world */
   vec4 dir_dx;
   vec4 dir_dy;
+  vec4 origin_tx;    /* the origin in texture space, and its derivatives */
+  vec4 origin_tx_dx;
+  vec4 origin_tx_dy;
+  vec4 dir_tx;       /* far point - near point in texture space, and its derivatives */
+  vec4 dir_tx_dx;
+  vec4 dir_tx_dy;
   mat4 world_to_texture; /* inverse(texture_to_world): affine, maps into the [0, 1]^3 box */
   vec4 value_map;   /* x: scale, y: offset of the shader's value from the stored texel (pack_params: 1, 0, so
                      * values are in stored units: data = stored * plan scale + plan offset), z: LUT size */

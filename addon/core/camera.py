@@ -18,6 +18,7 @@ __all__ = [
     "look_at",
     "matrix_text",
     "ndc_ray_basis",
+    "origin_fraction",
     "orthographic_matrix",
     "parse_matrix",
     "perspective_matrix",
@@ -295,6 +296,25 @@ class NdcRayBasis:
 
     near: tuple
     direction: tuple
+
+
+def origin_fraction(basis: NdcRayBasis, point) -> float:
+    """Where the rays' parameter origin goes: the fraction ``mu`` of the way from the near to the far plane at
+    which the central ray passes closest to ``point`` (a volume's centre), in [0, 1].
+
+    Every pixel's ray point ``near + mu (far - near)`` lies on one plane of constant depth (near and far are),
+    so it is affine in NDC like both, and t measured from it stays small across the volume: float32 then keeps
+    the chords' digits (t measured from the near plane loses ``|t| * 2^-24`` in every entry and exit).
+
+    >>> b = ndc_ray_basis(np.eye(4), np.eye(4))  # near z = -1, far z = 1
+    >>> origin_fraction(b, (0.0, 0.0, 0.5)), origin_fraction(b, (0.0, 0.0, 7.0))
+    (0.75, 1.0)
+    """
+    n0, d0 = np.asarray(basis.near[0], np.float64), np.asarray(basis.direction[0], np.float64)
+    length2 = float(d0 @ d0)
+    if not length2 > 0.0:
+        return 0.0
+    return float(np.clip((np.asarray(point, np.float64) - n0) @ d0 / length2, 0.0, 1.0))
 
 
 def ndc_ray_basis(view, projection) -> NdcRayBasis:

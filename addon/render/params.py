@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.camera import ndc_ray_basis
+from ..core.camera import ndc_ray_basis, origin_fraction
 from ..core.clipping import MAX_CLIP_PLANES, texture_cuts
 
 __all__ = ["EARLY_TERMINATION_RANGE", "STEP_VOXELS_MIN", "VolrayParams", "MarchSettings", "pack_params"]
@@ -22,12 +22,18 @@ Mat4 = ctypes.c_float * 16
 
 class VolrayParams(ctypes.Structure):
     _fields_ = [
-        ("near_origin", Vec4),
-        ("near_dx", Vec4),
-        ("near_dy", Vec4),
+        ("origin_ws", Vec4),
+        ("origin_ws_dx", Vec4),
+        ("origin_ws_dy", Vec4),
         ("dir_origin", Vec4),
         ("dir_dx", Vec4),
         ("dir_dy", Vec4),
+        ("origin_tx", Vec4),
+        ("origin_tx_dx", Vec4),
+        ("origin_tx_dy", Vec4),
+        ("dir_tx", Vec4),
+        ("dir_tx_dx", Vec4),
+        ("dir_tx_dy", Vec4),
         ("world_to_texture", Mat4),
         ("value_map", Vec4),
         ("lut_map", Vec4),
@@ -111,9 +117,7 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     lo, hi = stored(lut_domain[0]), stored(lut_domain[1])
     width_floor = max(hi - lo, 1e-30 * max(1.0, abs(lo), abs(hi)))
     p = VolrayParams()
-    p.near_origin, p.near_dx, p.near_dy = (_vec4(b) for b in basis.near)
-    p.dir_origin, p.dir_dx, p.dir_dy = (_vec4(b) for b in basis.direction)
-    p.world_to_texture = _mat4(np.linalg.inv(np.asarray(texture_to_world, dtype=np.float64)))
+    _pack_rays(p, basis, np.asarray(texture_to_world, dtype=np.float64))
     p.value_map = _vec4((1.0, 0.0, lut_size))  # the shader's value = stored texel (its unit and origin above)
     p.lut_map = _vec4((lo, 1.0 / width_floor, preint_size))
     p.march = _vec4((march.step_world, 1.0 if march.jitter else 0.0, march.early_termination, march.max_steps))
@@ -133,6 +137,24 @@ def pack_params(view, projection, width, height, texture_to_world, value_map, lu
     p.channel_maps = (Vec4 * 4)(*(maps + [_vec4(())] * (4 - len(maps))))
     p.label_map = _vec4(label_map)
     return p
+
+
+def _pack_rays(p, basis, texture_to_world) -> None:
+    """The rays, affine in NDC, in float64: their origin (t = 0) where the central ray passes the volume's centre
+    (``camera.origin_fraction`` mu; ``origin_ws.w`` = mu, so the near plane is at ``t = -mu |far - near|``), in
+    world and texture space, and the direction far - near in both. The shader then never multiplies a point by
+    a matrix in float32, and t stays small across the volume."""
+    world_to_texture = np.linalg.inv(texture_to_world)
+    mu = origin_fraction(basis, (texture_to_world @ np.array([0.5, 0.5, 0.5, 1.0]))[:3])
+    origin = [n + mu * d for n, d in zip(basis.near, basis.direction, strict=True)]
+    linear = world_to_texture[:3, :3]
+    origin_tx = [linear @ origin[0] + world_to_texture[:3, 3], linear @ origin[1], linear @ origin[2]]
+    dir_tx = [linear @ d for d in basis.direction]
+    p.origin_ws, p.origin_ws_dx, p.origin_ws_dy = _vec4((*origin[0], mu)), _vec4(origin[1]), _vec4(origin[2])
+    p.dir_origin, p.dir_dx, p.dir_dy = (_vec4(b) for b in basis.direction)
+    p.origin_tx, p.origin_tx_dx, p.origin_tx_dy = (_vec4(b) for b in origin_tx)
+    p.dir_tx, p.dir_tx_dx, p.dir_tx_dy = (_vec4(b) for b in dir_tx)
+    p.world_to_texture = _mat4(world_to_texture)
 
 
 def _channel_map(value_map, lut_domain, lut_size):

@@ -28,7 +28,7 @@ int march_segment(Ray ray, inout Segment seg, inout MarchState state, inout Marc
     composite_fold(m.acc, state.block, state.remaining);
   }
   float total = m.acc.a + state.block.a;
-  if (m.depth < 0.0 && total >= params.frame.w) {
+  if (!(m.depth > NO_DEPTH) && total >= params.frame.w) {
     m.depth = seg.front;
   }
   return (total >= params.march.z) ? STEP_DONE : STEP_NEXT;
