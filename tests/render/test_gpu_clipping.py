@@ -204,8 +204,9 @@ def scene(volray):
     return array, t2w, world_voxel(t2w, array.shape), clipping
 
 
-@pytest.mark.parametrize("features", [(), ("preintegrated",), ("skipping", "shading"), ("bricked",)])
-def test_composite_variants_honour_the_plane(scene, features):
+def composite_and_replay(scene, features):
+    """The GPU frame of a composite variant under the scene's cuts, and the float64 replay of its segments with
+    the cuts and without."""
     from volray.addon.core.reference import render_stepped
     from volray.addon.render.draw_items import preintegration_table
 
@@ -219,16 +220,17 @@ def test_composite_variants_honour_the_plane(scene, features):
     table = preintegration_table(lut) if "preintegrated" in features else None
     ref, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table, clipping=clipping)
     unclipped, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table)
-    assert np.abs(ref - unclipped).max() > 0.1, "the plane must change the image"
-    tolerance = 2e-2 if "shading" in features else 2e-3  # the reference has no shading: compare alpha only then
-    channels = slice(3, 4) if "shading" in features else slice(0, 4)
-    assert np.abs(frame.color - ref)[..., channels].max() < tolerance
+    return frame, ref, unclipped
 
 
-@pytest.mark.parametrize("mode, evaluation", [("mip", "exact"), ("minip", "exact"), ("average", "exact"),
-                                              ("iso", "exact"), ("mip", "sampled"), ("average", "sampled"),
-                                              ("iso", "sampled")])
-def test_other_modes_honour_the_plane(scene, mode, evaluation):
+#: The other modes and their evaluations, as every cut is tested in them.
+MODE_CASES = [("mip", "exact"), ("minip", "exact"), ("average", "exact"), ("iso", "exact"), ("mip", "sampled"),
+              ("average", "sampled"), ("iso", "sampled")]
+
+
+def mode_and_reference(scene, mode, evaluation):
+    """The GPU frame of another mode under the scene's cuts (step 1/4 voxel, isovalue 0.6), and the reference
+    with the cuts and without (images and infos)."""
     from volray.addon.core.reference import render_reference
 
     array, t2w, voxel, clipping = scene
@@ -238,9 +240,14 @@ def test_other_modes_honour_the_plane(scene, mode, evaluation):
     frame, _ = gpu_volume(array, t2w, tf, view, proj, clipping, mode=mode, features=features, step_voxels=0.25,
                           isovalue=0.6)
     lookup = tf.bake(voxel_size=voxel).lookup
-    ref, _ = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6, clipping=clipping)
-    unclipped, _ = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6)
-    assert np.abs(ref - unclipped).max() > 0.05, "the plane must change the image"
+    ref, info = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6, clipping=clipping)
+    uncut, uncut_info = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6)
+    return frame, (ref, info), (uncut, uncut_info)
+
+
+def assert_mode_matches(frame, ref, mode, evaluation):
+    """The tolerances of test_gpu_modes.py: iso by its hits (a surface on a pixel's edge may be missed), the
+    others on every hit pixel."""
     hit = ref[..., 3] > 0
     if mode == "iso":
         both = hit & (frame.color[..., 3] > 0)
@@ -251,6 +258,22 @@ def test_other_modes_honour_the_plane(scene, mode, evaluation):
     np.testing.assert_array_equal(frame.color[..., 3] > 0, hit)
     assert np.abs(frame.color - ref)[hit].max() < (0.02 if evaluation == "exact" else 0.05)
     assert np.abs(frame.color - ref)[hit].mean() < (2e-3 if evaluation == "exact" else 5e-3)
+
+
+@pytest.mark.parametrize("features", [(), ("preintegrated",), ("skipping", "shading"), ("bricked",)])
+def test_composite_variants_honour_the_plane(scene, features):
+    frame, ref, unclipped = composite_and_replay(scene, features)
+    assert np.abs(ref - unclipped).max() > 0.1, "the plane must change the image"
+    tolerance = 2e-2 if "shading" in features else 2e-3  # the reference has no shading: compare alpha only then
+    channels = slice(3, 4) if "shading" in features else slice(0, 4)
+    assert np.abs(frame.color - ref)[..., channels].max() < tolerance
+
+
+@pytest.mark.parametrize("mode, evaluation", MODE_CASES)
+def test_other_modes_honour_the_plane(scene, mode, evaluation):
+    frame, (ref, _), (uncut, _) = mode_and_reference(scene, mode, evaluation)
+    assert np.abs(ref - uncut).max() > 0.05, "the plane must change the image"
+    assert_mode_matches(frame, ref, mode, evaluation)
 
 
 # -- a crop box that keeps its outside: two pieces per ray ------------------------------------------------------------
@@ -336,49 +359,17 @@ def outside_scene(volray):
 
 @pytest.mark.parametrize("features", [(), ("preintegrated",), ("skipping",), ("bricked",)])
 def test_composite_variants_honour_a_box_kept_outside(outside_scene, features):
-    from volray.addon.core.reference import render_stepped
-    from volray.addon.render.draw_items import preintegration_table
-
-    array, t2w, voxel, clipping = outside_scene
-    tf = smooth_tf()
-    view, proj = camera("outside")
-    limit = 12 if "bricked" in features else None
-    gpu_features = tuple(f for f in features if f != "bricked")
-    frame, step = gpu_volume(array, t2w, tf, view, proj, clipping, features=gpu_features, limit=limit)
-    lut = tf.bake(voxel_size=voxel)
-    table = preintegration_table(lut) if "preintegrated" in features else None
-    ref, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table, clipping=clipping)
-    unclipped, _ = render_stepped(array, t2w, lut.lookup, view, proj, W, H, dt=step, table=table)
+    frame, ref, unclipped = composite_and_replay(outside_scene, features)
     assert np.abs(ref - unclipped).max() > 0.1, "the box must change the image"
     assert np.abs(frame.color - ref).max() < 2e-3
 
 
-@pytest.mark.parametrize("mode, evaluation", [("mip", "exact"), ("minip", "exact"), ("average", "exact"),
-                                              ("iso", "exact"), ("mip", "sampled"), ("average", "sampled"),
-                                              ("iso", "sampled")])
+@pytest.mark.parametrize("mode, evaluation", MODE_CASES)
 def test_other_modes_honour_a_box_kept_outside(outside_scene, mode, evaluation):
-    from volray.addon.core.reference import render_reference
-
-    array, t2w, voxel, clipping = outside_scene
-    tf = smooth_tf()
-    view, proj = camera("outside")
-    features = ("sampled",) if evaluation == "sampled" else ()
-    frame, _ = gpu_volume(array, t2w, tf, view, proj, clipping, mode=mode, features=features, step_voxels=0.25,
-                          isovalue=0.6)
-    lookup = tf.bake(voxel_size=voxel).lookup
-    ref, info = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6, clipping=clipping)
-    unclipped, plain = render_reference(array, t2w, lookup, view, proj, W, H, mode=mode, isovalue=0.6)
+    frame, (ref, info), (uncut, uncut_info) = mode_and_reference(outside_scene, mode, evaluation)
     if mode != "minip":  # this volume's minima along each ray lie outside the box: MinIP keeps its image
-        assert np.abs(ref - unclipped).max() > 0.05, "the box must change the image"
-    hit = ref[..., 3] > 0
-    if mode == "iso":
-        both = hit & (frame.color[..., 3] > 0)
-        assert both.sum() > 50 and (hit != (frame.color[..., 3] > 0)).mean() < 0.03
-        assert np.median(np.abs(frame.color - ref)[both]) < 5e-3
-        # Behind the box: surfaces hidden by the box's content are found behind it.
-        assert np.nanmax(info.scalar[hit] - plain.scalar[hit]) > 0.05
-        return
-    assert hit.sum() > 100
-    np.testing.assert_array_equal(frame.color[..., 3] > 0, hit)
-    assert np.abs(frame.color - ref)[hit].max() < (0.02 if evaluation == "exact" else 0.05)
-    assert np.abs(frame.color - ref)[hit].mean() < (2e-3 if evaluation == "exact" else 5e-3)
+        assert np.abs(ref - uncut).max() > 0.05, "the box must change the image"
+    assert_mode_matches(frame, ref, mode, evaluation)
+    if mode == "iso":  # surfaces hidden by the box's content are found behind it
+        hit = ref[..., 3] > 0
+        assert np.nanmax(info.scalar[hit] - uncut_info.scalar[hit]) > 0.05

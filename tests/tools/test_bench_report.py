@@ -92,3 +92,28 @@ def test_update_readme_rewrites_only_between_markers(tmp_path):
     assert text.startswith("intro\n<!-- bench-headline:start (x) -->\n**Quick run**")
     assert "old table" not in text and text.endswith("<!-- bench-headline:end -->\noutro\n")
     assert "| box | 8 | vtk |" in text
+
+
+def test_slopes_leave_out_the_points_at_the_runs_float32_floor():
+    """A second-order method whose finest step sits at twice the box's error (the run's float32 floor) is fitted
+    over the steps above it; the fit over every step is kept beside it, and the floor used is recorded."""
+    import doctest
+
+    from tools.bench import runner
+
+    def record(scene, step, error, width=128):
+        return {"renderer": "volray", "scene": scene, "method": "preint", "width": width, "step_voxels": step,
+                "error": {"max_abs": error, "rmse": error / 10}}
+
+    steps = [2.0, 1.0, 0.5, 0.25, 0.125]
+    ramp = [record("ramp", s, 1e-4 * (s / 2.0) ** 2) for s in steps[:4]] + [record("ramp", 0.125, 1.0e-6)]
+    box = [record("box", s, 5.6e-7) for s in steps]
+    (box_row, ramp_row) = runner.slopes(ramp + box)
+    assert ramp_row["scene"] == "ramp" and ramp_row["points"] == 4
+    assert ramp_row["slope"] == pytest.approx(2.0, abs=1e-9) and ramp_row["floor_max_abs"] == pytest.approx(1.12e-6)
+    assert ramp_row["slope_all_points"] < 1.9  # the floor point drags the fit over every step
+    assert math.isnan(box_row["slope"])  # the box itself is all floor
+    # Without a box in the run the fixed fallback floor is used (the floor point sits on it: left out too).
+    (alone,) = runner.slopes(ramp)
+    assert alone["floor_max_abs"] == runner.FIXED_FLOORS[0] and alone["points"] == 4
+    assert doctest.testmod(runner).failed == 0

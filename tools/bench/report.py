@@ -454,10 +454,14 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
                          f"{r['fetch_share'] * 100:.0f} % |")
         lines.append("")
     lines += ["## Convergence slopes (max abs error against step, log-log)", "",
-              "| scene | size | method | slope | slope (RMSE) | steps used |", "| --- | --- | --- | --- | --- | --- |"]
+              "Fitted over the steps whose error is above twice the run's float32 floor at that size (the box "
+              "scene's largest error: exact at any step in exact arithmetic); the fit over every step beside it.", "",
+              "| scene | size | method | slope | slope (RMSE) | steps used | floor | slope, every step |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in results.get("slopes", []):
         lines.append(f"| {s['scene']} | {s.get('width')} | {s['method']} | {_fmt(s['slope'])} | "
-                     f"{_fmt(s.get('slope_rmse'))} | {s['points']} |")
+                     f"{_fmt(s.get('slope_rmse'))} | {s['points']} | {_fmt(s.get('floor_max_abs'))} | "
+                     f"{_fmt(s.get('slope_all_points'))} |")
     lines.append("")
     for scene, info in results["scenes"].items():
         lines += [f"## Scene `{scene}`: {info['title']}", "", info["notes"], "",

@@ -256,8 +256,33 @@ def main(argv=None) -> int:
     return 0
 
 
+#: A point whose error is within this factor of the run's arithmetic floor is float32, not convergence.
+ARITHMETIC_FLOOR_FACTOR = 2.0
+#: Fallback floors of the fits where the run has no box scene (max abs error, RMSE).
+FIXED_FLOORS = (1e-6, 1e-7)
+
+
+def arithmetic_floors(records, width) -> tuple:
+    """``(max abs, RMSE)`` below which a fit at this image size is left: ``ARITHMETIC_FLOOR_FACTOR`` times the
+    GPU's largest error on the box scene in this run (a uniform medium: exact at any step in exact arithmetic,
+    so all of its error is float32's), or ``FIXED_FLOORS`` where the run has no box at this size.
+
+    >>> rows = [{"renderer": "volray", "scene": "box", "width": 128, "method": "extinction",
+    ...          "error": {"max_abs": 5e-7, "rmse": 1e-7}}]
+    >>> arithmetic_floors(rows, 128), arithmetic_floors(rows, 512)
+    ((1e-06, 2e-07), (1e-06, 1e-07))
+    """
+    box = [r["error"] for r in records if r["renderer"] == "volray" and r["scene"] == "box" and r["error"]
+           and (r.get("width") or 0) == width and r["method"] != "fetch_only"]
+    if not box:
+        return FIXED_FLOORS
+    return (ARITHMETIC_FLOOR_FACTOR * max(e["max_abs"] for e in box),
+            ARITHMETIC_FLOOR_FACTOR * max(e["rmse"] for e in box))
+
+
 def slopes(records) -> list:
-    """Log-log fits of max abs error (and RMSE) against step, per scene, VolRay method and image size."""
+    """Log-log fits of max abs error (and RMSE) against step, per scene, VolRay method and image size, over the
+    points above the run's arithmetic floor (``arithmetic_floors``); ``slope_all_points`` fits every point."""
     from .report import fit_slope
 
     out = []
@@ -268,10 +293,15 @@ def slopes(records) -> list:
                 and (r.get("width") or 0) == width and r["error"]]
         if len(rows) < 3:
             continue
-        s, c = fit_slope([r["step_voxels"] for r in rows], [r["error"]["max_abs"] for r in rows], floor=1e-6)
-        s_rmse, _ = fit_slope([r["step_voxels"] for r in rows], [r["error"]["rmse"] for r in rows], floor=1e-7)
+        floor_max, floor_rmse = arithmetic_floors(records, width)
+        steps = [r["step_voxels"] for r in rows]
+        errors = [r["error"]["max_abs"] for r in rows]
+        s, c = fit_slope(steps, errors, floor=floor_max)
+        s_all, _ = fit_slope(steps, errors)
+        s_rmse, _ = fit_slope(steps, [r["error"]["rmse"] for r in rows], floor=floor_rmse)
         out.append({"scene": scene, "method": method, "width": width, "slope": s, "intercept": c,
-                    "slope_rmse": s_rmse, "points": len(rows)})
+                    "slope_rmse": s_rmse, "slope_all_points": s_all, "floor_max_abs": floor_max,
+                    "floor_rmse": floor_rmse, "points": sum(e > floor_max for e in errors)})
     return out
 
 
