@@ -76,6 +76,20 @@ def gpu_uniform_box(view, projection, texture_to_world, clipping, step, features
     return run_on_gpu(job)
 
 
+def assert_closed_form(view, projection, texture_to_world, clipping, chord):
+    """The uniform box under ``clipping`` gives ``1 - exp(-kappa chord)`` on the GPU (``assert_matches``) and in the
+    reference (1e-9); returns the GPU frame."""
+    from volray.addon.core.reference import render_reference
+
+    expected = closed_form(chord)
+    frame = gpu_uniform_box(view, projection, texture_to_world, clipping, step=0.05)
+    assert_matches(frame, expected)
+    ref, _info = render_reference(np.full((6, 7, 5), 3.0), texture_to_world, constant_classify(), view, projection,
+                                  W, H, clipping=clipping)
+    assert np.abs(ref - expected).max() < 1e-9
+    return frame
+
+
 def plane_clipping():
     from volray.addon.core.clipping import Clipping, plane_from_point_normal
 
@@ -92,24 +106,17 @@ def crop_box():
 
 @pytest.mark.parametrize("cam", ["outside", "inside", "ortho"])
 def test_oblique_plane_gives_the_closed_form_of_the_clipped_chord(volray, cam):
-    from volray.addon.core.reference import render_reference
-
     view, projection = camera(cam)
     t2w = scaled_rotated(scale=(1.2, 0.9, 1.1), angle=0.3, offset=(0.0, 0.05, 0.0))
     chord = clipped_chord(view, projection, t2w, plane=(PLANE_POINT, PLANE_NORMAL))
     full = clipped_chord(view, projection, t2w)
     assert (chord > 0.05).sum() > 50 and ((full > 0.05) & (chord < full - 0.05)).sum() > 50, "the plane must cut"
-    expected = closed_form(chord)
     clipping = plane_clipping()
-    assert_matches(gpu_uniform_box(view, projection, t2w, clipping, step=0.05), expected)
-    ref, _info = render_reference(np.full((6, 7, 5), 3.0), t2w, constant_classify(), view, projection, W, H,
-                                  clipping=clipping)
-    assert np.abs(ref - expected).max() < 1e-9
+    assert_closed_form(view, projection, t2w, clipping, chord)
 
 
 def test_crop_box_gives_the_closed_form(volray):
     from volray.addon.core.clipping import Clipping
-    from volray.addon.core.reference import render_reference
 
     view, projection = camera("outside")
     t2w = np.eye(4)
@@ -117,16 +124,11 @@ def test_crop_box_gives_the_closed_form(volray):
     chord = clipped_chord(view, projection, t2w, crop_to_world=crop)
     assert (chord > 0.05).sum() > 50
     clipping = Clipping(box=tuple(map(tuple, crop)))
-    expected = closed_form(chord)
-    assert_matches(gpu_uniform_box(view, projection, t2w, clipping, step=0.05), expected)
-    ref, _info = render_reference(np.full((6, 7, 5), 3.0), t2w, constant_classify(), view, projection, W, H,
-                                  clipping=clipping)
-    assert np.abs(ref - expected).max() < 1e-9
+    assert_closed_form(view, projection, t2w, clipping, chord)
 
 
 def test_planes_and_crop_box_together(volray):
     from volray.addon.core.clipping import Clipping, plane_from_point_normal
-    from volray.addon.core.reference import render_reference
 
     view, projection = camera("outside")
     second = ((0.5, 0.5, 0.9), (-0.3, 0.2, -1.0))
@@ -135,11 +137,7 @@ def test_planes_and_crop_box_together(volray):
     assert (chord > 0.05).sum() > 20
     clipping = Clipping((plane_from_point_normal(PLANE_POINT, PLANE_NORMAL), plane_from_point_normal(*second)),
                         box=tuple(map(tuple, crop_box())))
-    expected = closed_form(chord)
-    assert_matches(gpu_uniform_box(view, projection, np.eye(4), clipping, step=0.05), expected)
-    ref, _info = render_reference(np.full((6, 7, 5), 3.0), np.eye(4), constant_classify(), view, projection, W, H,
-                                  clipping=clipping)
-    assert np.abs(ref - expected).max() < 1e-9
+    assert_closed_form(view, projection, np.eye(4), clipping, chord)
 
 
 def test_clipped_away_pixels_equal_an_empty_volume_and_take_no_samples(volray):
@@ -296,38 +294,28 @@ def outside_clipping_in(t2w, planes=()):
 
 @pytest.mark.parametrize("cam", ["outside", "inside"])
 def test_crop_box_kept_outside_gives_the_closed_form_of_the_chord_without_the_box(volray, cam):
-    from volray.addon.core.reference import render_reference
 
     view, projection = camera(cam)
     t2w = scaled_rotated(scale=(1.2, 0.9, 1.1), angle=0.3, offset=(0.0, 0.05, 0.0))
     chord = clipped_chord(view, projection, t2w, crop_to_world=t2w @ inner_box(), crop_outside=True)
     full = clipped_chord(view, projection, t2w)
     assert ((full > 0.05) & (chord < full - 0.05) & (chord > 0.05)).sum() > 30, "the box must take a middle out"
-    expected = closed_form(chord)
     clipping = outside_clipping_in(t2w)
-    assert_matches(gpu_uniform_box(view, projection, t2w, clipping, step=0.05), expected)
-    ref, _info = render_reference(np.full((6, 7, 5), 3.0), t2w, constant_classify(), view, projection, W, H,
-                                  clipping=clipping)
-    assert np.abs(ref - expected).max() < 1e-9
+    assert_closed_form(view, projection, t2w, clipping, chord)
 
 
 def test_crop_box_kept_outside_with_a_plane(volray):
     from volray.addon.core.clipping import plane_from_point_normal
-    from volray.addon.core.reference import render_reference, render_stepped
+    from volray.addon.core.reference import render_stepped
 
     view, projection = camera("outside")
     plane = ((0.5, 0.5, 0.7), (0.2, -0.3, -1.0))
     chord = clipped_chord(view, projection, np.eye(4), planes=[plane], crop_to_world=inner_box(), crop_outside=True)
     clipping = outside_clipping_in(np.eye(4), [plane_from_point_normal(*plane)])
-    expected = closed_form(chord)
-    frame = gpu_uniform_box(view, projection, np.eye(4), clipping, step=0.05)
-    assert_matches(frame, expected)
-    ref, _info = render_reference(np.full((6, 7, 5), 3.0), np.eye(4), constant_classify(), view, projection, W, H,
-                                  clipping=clipping)
-    assert np.abs(ref - expected).max() < 1e-9
+    frame = assert_closed_form(view, projection, np.eye(4), clipping, chord)
     stepped, info = render_stepped(np.full((6, 7, 5), 3.0), np.eye(4), constant_classify(), view, projection, W, H,
                                    dt=0.05, clipping=clipping)
-    assert np.abs(stepped - expected).max() < 1e-12
+    assert np.abs(stepped - closed_form(chord)).max() < 1e-12
     # The segments of both pieces, each on its own grid, and none in the box: as many as the GPU takes.
     assert abs(frame.total_samples - info.samples) <= 0.002 * info.samples
 
