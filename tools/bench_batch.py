@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def _render(args, out: Path, extra=()):
     stats = out / "stats.json"
     command = [sys.executable, "-m", "tools.render_cli", str(args.volume), "--tf", "ct_bone", "--camera",
-               f"orbit:{args.frames}", "--size", f"{args.size}x{args.size}", "--out", str(out / "f_####.exr"),
+               f"orbit:{args.frames}", "--size", f"{args.size}x{args.size}", "--step", "0.5",  # fixed, as recorded
+               "--out", str(out / "f_####.exr"),
                "--stats", str(stats), *extra]
     start = time.perf_counter()
     result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)

@@ -94,7 +94,7 @@ def measure_render(path: Path, shape) -> dict:
     for old in out.glob("*.exr"):
         old.unlink()
     command = ["/usr/bin/time", "-v", str(ROOT / "volray"), "render", str(path), "--shape", ",".join(map(str, shape)),
-               "--dtype", "u8", "--size", "256x256", "--out", str(out / "frame_####.exr")]
+               "--dtype", "u8", "--size", "256x256", "--step", "0.5", "--out", str(out / "frame_####.exr")]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True)
     text = done.stdout + done.stderr
     peak = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", text).group(1)) / 1024
