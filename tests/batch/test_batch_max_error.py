@@ -89,20 +89,25 @@ def test_the_chosen_march_meets_the_target_against_the_reference(scene, target, 
     assert "certified" in result.stderr and f"max error {target:g}" in result.stderr
 
 
-def test_the_default_step_does_not_meet_1e_3_here(scene, tmp_path):
-    """The scene is not trivial: at the default step the error is over the target the test above meets."""
+def test_a_fixed_half_voxel_step_does_not_meet_1e_3_here(scene, tmp_path):
+    """The scene is not trivial: at a fixed step of half a voxel the error is over the target the test above
+    meets."""
     path, common, reference = scene
-    cli(path, *common, "--no-jitter", "--out", tmp_path / "d.exr")
+    cli(path, *common, "--step", "0.5", "--no-jitter", "--out", tmp_path / "d.exr")
     assert np.abs(_rgba(read_exr(tmp_path / "d.exr")[0]) - _rgba(reference)).max() > 1e-3
 
 
-def test_the_same_choice_gives_bit_identical_files(scene, tmp_path):
-    """The step comes from image differences (deterministic); only the method depends on measured speed, and
-    where the two runs chose the same one, their files are equal byte for byte."""
+def test_plain_method_choices_give_bit_identical_files(scene, tmp_path):
+    """With the batch default ``--max-error-method plain`` the choice depends on image differences alone
+    (deterministic), so two runs write the same bytes; ``fastest`` also probes pre-integration (its choice
+    compares measured times) and says so in the file."""
     path, common, _reference = scene
     for name in ("a.exr", "b.exr"):
         cli(path, *common, "--max-error", "0.004", "--out", tmp_path / name)
-    (_, a), (_, b) = read_exr(tmp_path / "a.exr"), read_exr(tmp_path / "b.exr")
-    if a["volray.max_error_method"] == b["volray.max_error_method"]:
-        assert a["volray.max_error_step_voxels"] == b["volray.max_error_step_voxels"]
-        assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+    _, a = read_exr(tmp_path / "a.exr")
+    assert a["volray.max_error_methods"] == "plain" and a["volray.max_error_method"] == "plain"
+    assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+    cli(path, *common, "--max-error", "0.004", "--max-error-method", "fastest", "--out", tmp_path / "c.exr")
+    _, c = read_exr(tmp_path / "c.exr")
+    assert c["volray.max_error_methods"] == "fastest"
+    assert int(c["volray.max_error_probes"]) > int(a["volray.max_error_probes"])  # both methods probed
