@@ -415,37 +415,33 @@ class VOLRAY_OT_import_volume(bpy.types.Operator, _ImportVolumeBase):
         self._draw_common(self.layout)
 
 
-class VOLRAY_FH_raw(bpy.types.FileHandler):
+class _DropInViewport:
+    """File handlers take files dropped on a 3D viewport."""
+
+    @classmethod
+    def poll_drop(cls, context):
+        return context.area is not None and context.area.type == "VIEW_3D"
+
+
+class VOLRAY_FH_raw(_DropInViewport, bpy.types.FileHandler):
     bl_idname = "VOLRAY_FH_raw"
     bl_label = "VolRay volume (raw, NRRD, MetaImage)"
     bl_import_operator = "volray.import_raw"
     bl_file_extensions = ".raw;.raw.gz;.nhdr;.nrrd;.mhd;.mha"
 
-    @classmethod
-    def poll_drop(cls, context):
-        return context.area is not None and context.area.type == "VIEW_3D"
 
-
-class VOLRAY_FH_vdb(bpy.types.FileHandler):
+class VOLRAY_FH_vdb(_DropInViewport, bpy.types.FileHandler):
     bl_idname = "VOLRAY_FH_vdb"
     bl_label = "VolRay OpenVDB"
     bl_import_operator = "volray.import_vdb"
     bl_file_extensions = ".vdb"
 
-    @classmethod
-    def poll_drop(cls, context):
-        return context.area is not None and context.area.type == "VIEW_3D"
 
-
-class VOLRAY_FH_scan(bpy.types.FileHandler):
+class VOLRAY_FH_scan(_DropInViewport, bpy.types.FileHandler):
     bl_idname = "VOLRAY_FH_scan"
     bl_label = "VolRay NIfTI, DICOM, TIFF"
     bl_import_operator = "volray.import_scan"
     bl_file_extensions = ".nii;.nii.gz;.hdr;.dcm;.tif;.tiff;.ome.tif;.ome.tiff"
-
-    @classmethod
-    def poll_drop(cls, context):
-        return context.area is not None and context.area.type == "VIEW_3D"
 
 
 _SCAN_MENU = (("nifti", "VolRay NIfTI (.nii, .nii.gz)"), ("dicom", "VolRay DICOM Series (.dcm, folder)"),

@@ -34,6 +34,21 @@ def registered_extension():
     return module
 
 
+def gpu_bench_session():
+    """The extension registered over an empty factory scene, with ``tests/support`` importable; returns the GPU
+    harness's ``run_on_gpu`` (the benchmarks that draw through Blender's ``gpu`` module start here)."""
+    import bpy
+
+    for path in (ROOT, ROOT / "tests" / "support"):
+        if str(path) not in sys.path:
+            sys.path.insert(0, str(path))
+    from gpu_harness import run_on_gpu
+
+    registered_extension()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    return run_on_gpu
+
+
 def unregister_extension():
     module = sys.modules.get(PACKAGE)
     if module is not None and getattr(module, "_volray_dev_registered", False):

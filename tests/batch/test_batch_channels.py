@@ -3,14 +3,12 @@ tables checked before any frame (nothing written), the GPU engine against the fl
 channels, TFs and label table recorded in the EXR metadata."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import bpy  # noqa: F401 (the tier conftest fails without it)
 import numpy as np
 import pytest
 from exr_files import read_exr
+from render_command import render_command
 from scenes import smooth_random_volume
 
 from volray.addon.batch import args as batch_args
@@ -20,14 +18,11 @@ from volray.addon.core.labels import FALLBACK_COLOUR, srgb_to_linear
 from volray.addon.core.transfer_function import TransferFunction
 from volray.addon.io import tf_json
 
-ROOT = Path(__file__).resolve().parents[2]
 SHAPE = (12, 14, 16)  # z, y, x
 VIEW = ["--size", "24x20", "--no-jitter", "--camera", "front", "--early-termination", "1"]
 
 
-def cli(*args, timeout=240):
-    return subprocess.run([sys.executable, "-m", "tools.render_cli", *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=timeout, check=False)
+cli = render_command
 
 
 def write_nrrd(folder, array, name):

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import bpy  # the tier conftest fails without it
@@ -20,6 +21,7 @@ import numpy as np
 import OpenEXR
 import pytest
 from exr_files import read_exr
+from render_command import render_command
 from scenes import smooth_random_volume
 
 from volray.addon.batch import args as batch_args
@@ -35,12 +37,7 @@ RAW = ["--shape", "24,20,16", "--dtype", "f32", "--spacing", "1,1,1.5"]
 SMALL = ["--size", "48x40"]
 
 
-def cli(*args, timeout=120, check=None):
-    result = subprocess.run([sys.executable, "-m", "tools.render_cli", *map(str, args)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=timeout, check=False)
-    if check is not None:
-        assert result.returncode == check, result.stderr[-3000:]
-    return result
+cli = partial(render_command, timeout=120)
 
 
 def exr_files(folder):

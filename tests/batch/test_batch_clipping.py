@@ -2,14 +2,12 @@
 reference alike, moved over the frames, and recorded in the EXR metadata."""
 
 import gzip
-import subprocess
-import sys
-from pathlib import Path
 
 import bpy  # noqa: F401 (the tier conftest fails without it)
 import numpy as np
 import pytest
 from exr_files import read_exr
+from render_command import render_command
 from scenes import smooth_random_volume
 
 from volray.addon.batch import args as batch_args
@@ -17,13 +15,10 @@ from volray.addon.batch.args import BatchUsageError
 from volray.addon.core.transfer_function import TransferFunction
 from volray.addon.io import tf_json
 
-ROOT = Path(__file__).resolve().parents[2]
 SHAPE = (20, 20, 20)
 
 
-def cli(*args, timeout=240):
-    return subprocess.run([sys.executable, "-m", "tools.render_cli", *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=timeout, check=False)
+cli = render_command
 
 
 @pytest.mark.parametrize("argv, message", [

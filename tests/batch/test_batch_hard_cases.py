@@ -5,25 +5,19 @@ these volumes are step error's worst case (a whole field change within one or tw
 refines the step where, and only where, the image needs it. Volumes here are random with fixed seeds, not the
 issue's own."""
 
-import subprocess
-import sys
 import zlib
-from pathlib import Path
 
 import bpy  # noqa: F401 (the tier conftest fails without it)
 import numpy as np
 import pytest
 from exr_files import read_exr
+from render_command import render_command
 
-ROOT = Path(__file__).resolve().parents[2]
 MAX_TOL, RMSE_TOL = 8 / 255, 1 / 255
 
 
 def _render(volume, engine, out, extra=()):
-    result = subprocess.run([sys.executable, "-m", "tools.render_cli", str(volume), "--size", "32x32", "--camera",
-                             "iso", "--engine", engine, "--out", str(out), *extra], cwd=ROOT, capture_output=True,
-                            text=True, timeout=240, check=False)
-    assert result.returncode == 0, result.stderr[-3000:]
+    render_command(volume, "--size", "32x32", "--camera", "iso", "--engine", engine, "--out", out, *extra, check=0)
     channels, header = read_exr(out)
     return np.stack([channels[c] for c in "RGBA"], axis=-1).astype(np.float64), header
 

@@ -2,14 +2,13 @@
 (the log, the render stats and the EXR metadata carry the values actually used and the rays the cap cut short)."""
 
 import gzip
-import subprocess
-import sys
-from pathlib import Path
+from functools import partial
 
 import bpy  # noqa: F401 (the tier conftest fails without it)
 import numpy as np
 import pytest
 from exr_files import read_exr
+from render_command import render_command
 from scenes import smooth_random_volume
 
 from volray.addon.batch import args as batch_args
@@ -17,14 +16,7 @@ from volray.addon.core.transfer_function import TransferFunction
 from volray.addon.io import tf_json
 from volray.addon.render.params import STEP_VOXELS_MIN
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def cli(*args, timeout=240):
-    result = subprocess.run([sys.executable, "-m", "tools.render_cli", *map(str, args)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=timeout, check=False)
-    assert result.returncode == 0, result.stderr[-3000:]
-    return result
+cli = partial(render_command, check=0)
 
 
 def test_early_termination_defaults_to_one_minus_1e_6_and_accepts_off():

@@ -2,28 +2,20 @@
 and the choice and the estimate are in the log and the EXR metadata (no timings: files stay bit-identical)."""
 
 import gzip
-import subprocess
-import sys
-from pathlib import Path
+from functools import partial
 
 import bpy  # noqa: F401 (the tier conftest fails without it)
 import numpy as np
 import pytest
 from exr_files import read_exr
+from render_command import render_command
 from scenes import smooth_random_volume
 
 from volray.addon.batch import args as batch_args
 from volray.addon.core.transfer_function import TransferFunction
 from volray.addon.io import tf_json
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def cli(*args, timeout=300):
-    result = subprocess.run([sys.executable, "-m", "tools.render_cli", *map(str, args)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=timeout, check=False)
-    assert result.returncode == 0, result.stderr[-3000:]
-    return result
+cli = partial(render_command, timeout=300, check=0)
 
 
 @pytest.mark.parametrize("argv, message", [

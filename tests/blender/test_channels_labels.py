@@ -16,7 +16,16 @@ from types import SimpleNamespace
 import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
 import pytest
-from test_engine_render import H, W, assert_close, configure_exr_render, read_exr_rgba, render_to_exr, setup_scene
+from test_engine_render import (
+    H,
+    W,
+    assert_close,
+    camera_rays_in_box,
+    configure_exr_render,
+    read_exr_rgba,
+    render_to_exr,
+    setup_scene,
+)
 
 from volray.addon.core import transfer_function as tfm
 from volray.addon.io import tf_json
@@ -55,17 +64,9 @@ def two_channel_object(tmp_path):
 
 
 def mixture_closed_form(scene, obj):
-    from volray.addon.blender import session
-    from volray.addon.blender.engine import camera_matrices
-    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
-
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    view, projection = camera_matrices(depsgraph, scene.camera, W, H)
-    _key, volume = session.current().resources.data_cache.get(bpy.path.abspath(obj.volray.source_path), {})
-    t2w = np.array(obj.matrix_world) @ volume.texture_to_object
-    t0, t1, hit = ray_box_intersect(*world_rays_to_texture(*pixel_rays(view, projection, W, H), t2w))
+    rays = camera_rays_in_box(scene, obj)
     k1, k2 = -math.log1p(-A1), -math.log1p(-A2)
-    alpha = np.where(hit, -np.expm1(-(k1 + k2) * (t1 - t0)), 0.0)[..., None]
+    alpha = np.where(rays.hit, -np.expm1(-(k1 + k2) * (rays.t1 - rays.t0)), 0.0)[..., None]
     return np.concatenate([alpha * (k1 * np.array(C1) + k2 * np.array(C2)) / (k1 + k2), alpha], axis=-1)
 
 
@@ -131,17 +132,9 @@ def label_scene(tmp_path, table_text=SLICER_TABLE):
 
 def label_closed_form(scene, obj, rows):
     """Per pixel ``(rgba, index x)``: the label of the ray's column, ``alpha = 1 - (1 - opacity)^4`` (4 voxels)."""
-    from volray.addon.blender import session
-    from volray.addon.blender.engine import camera_matrices
-    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
-
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    view, projection = camera_matrices(depsgraph, scene.camera, W, H)
-    _key, volume = session.current().resources.data_cache.get(bpy.path.abspath(obj.volray.source_path), {})
-    t2w = np.array(obj.matrix_world) @ volume.texture_to_object
-    o_tex, d_tex = world_rays_to_texture(*pixel_rays(view, projection, W, H), t2w)
-    _t0, _t1, hit = ray_box_intersect(o_tex, d_tex)
-    x = o_tex[..., 0] * 9.0  # index coordinate + 0.5 of the ray (it runs along z)
+    rays = camera_rays_in_box(scene, obj)
+    hit = rays.hit
+    x = rays.o_tex[..., 0] * 9.0  # index coordinate + 0.5 of the ray (it runs along z)
     label = np.where(x < 3, 1, np.where(x < 6, 2, 9))
     expected = np.zeros((H, W, 4))
     for value, (colour, opacity) in rows.items():

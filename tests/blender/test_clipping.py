@@ -5,11 +5,17 @@ True)``), read back from the EXR files. The uniform box of ``test_engine_render`
 ``1 - exp(-kappa * clipped chord)``, the chord computed here from the empty's world plane.
 """
 
-import math
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
-from test_engine_render import ALPHA_REF, CHAT, H, W, assert_close, read_exr_rgba, render_to_exr, setup_scene
+from test_engine_render import (
+    assert_close,
+    camera_rays_in_box,
+    read_exr_rgba,
+    render_to_exr,
+    setup_scene,
+    uniform_image,
+)
 
 
 def add_empty(location, rotation=(0.0, 0.0, 0.0), name="Cut"):
@@ -27,26 +33,14 @@ def add_clip(obj, clip_object, keep="inside"):
 
 def closed_form_cut(scene, obj, empty):
     """Pixels of the box cut by the empty's XY plane, keeping the side its Z axis points to (float64)."""
-    from volray.addon.blender import session
-    from volray.addon.blender.engine import camera_matrices
-    from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
-
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    view, projection = camera_matrices(depsgraph, scene.camera, W, H)
-    _key, volume = session.current().resources.data_cache.get(bpy.path.abspath(obj.volray.source_path), {})
-    t2w = np.array(obj.matrix_world) @ volume.texture_to_object
-    origins, dirs = pixel_rays(view, projection, W, H)
-    t0, t1, hit = ray_box_intersect(*world_rays_to_texture(origins, dirs, t2w))
+    rays = camera_rays_in_box(scene, obj)
     m = np.array(empty.matrix_world)
     point, normal = m[:3, 3], m[:3, 2] / np.linalg.norm(m[:3, 2])  # rotation only: the Z axis is the normal
-    den = dirs @ normal
-    t_hit = ((point - origins) @ normal) / den
-    t0 = np.where(den > 0, np.maximum(t0, t_hit), t0)
-    t1 = np.where(den < 0, np.minimum(t1, t_hit), t1)
-    chord = np.where(hit, np.clip(t1 - t0, 0.0, None), 0.0)
-    kappa = -math.log1p(-ALPHA_REF)
-    alpha = -np.expm1(-kappa * chord)
-    return np.concatenate([alpha[..., None] * np.array(CHAT), alpha[..., None]], axis=-1)
+    den = rays.dirs @ normal
+    t_hit = ((point - rays.origins) @ normal) / den
+    t0 = np.where(den > 0, np.maximum(rays.t0, t_hit), rays.t0)
+    t1 = np.where(den < 0, np.minimum(rays.t1, t_hit), rays.t1)
+    return uniform_image(np.where(rays.hit, np.clip(t1 - t0, 0.0, None), 0.0))
 
 
 def box_centre(obj) -> np.ndarray:

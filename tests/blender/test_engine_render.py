@@ -6,6 +6,7 @@ inside the box. Tolerance 2e-5 away from the silhouette, 2e-3 on it (float32 gra
 """
 
 import math
+from types import SimpleNamespace
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
@@ -91,7 +92,9 @@ def render_to_exr(scene, path):
     return read_exr_rgba(path), dict(session.current().last_render.stats)
 
 
-def closed_form(scene, obj):
+def camera_rays_in_box(scene, obj):
+    """The scene camera's pixel rays in float64: world ``origins`` and ``dirs``, texture-space ``o_tex`` and
+    ``d_tex``, and their interval in the object's box (``t0``, ``t1``, ``hit``)."""
     from volray.addon.blender import session
     from volray.addon.blender.engine import camera_matrices
     from volray.addon.core.camera import pixel_rays, ray_box_intersect, world_rays_to_texture
@@ -101,10 +104,21 @@ def closed_form(scene, obj):
     _key, volume = session.current().resources.data_cache.get(bpy.path.abspath(obj.volray.source_path), {})
     t2w = np.array(obj.matrix_world) @ volume.texture_to_object
     origins, dirs = pixel_rays(view, projection, W, H)
-    t0, t1, hit = ray_box_intersect(*world_rays_to_texture(origins, dirs, t2w))
+    o_tex, d_tex = world_rays_to_texture(origins, dirs, t2w)
+    t0, t1, hit = ray_box_intersect(o_tex, d_tex)
+    return SimpleNamespace(origins=origins, dirs=dirs, o_tex=o_tex, d_tex=d_tex, t0=t0, t1=t1, hit=hit)
+
+
+def uniform_image(chord):
+    """The uniform box's premultiplied RGBA over chords of world length ``chord``."""
     kappa = -math.log1p(-ALPHA_REF)
-    alpha = np.where(hit, -np.expm1(-kappa * (t1 - t0)), 0.0)
+    alpha = -np.expm1(-kappa * chord)
     return np.concatenate([alpha[..., None] * np.array(CHAT), alpha[..., None]], axis=-1)
+
+
+def closed_form(scene, obj):
+    rays = camera_rays_in_box(scene, obj)
+    return uniform_image(np.where(rays.hit, rays.t1 - rays.t0, 0.0))
 
 
 def assert_close(image, expected):

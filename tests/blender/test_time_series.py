@@ -2,9 +2,7 @@
 files (frame k + 1 shows time point k, the frame modes hold, repeat or bounce past the ends), in Blender and
 through the batch command, where they are the default frames."""
 
-import subprocess
-import sys
-from pathlib import Path
+from functools import partial
 
 import bpy  # noqa: F401 (the tier conftest fails without it)
 import nibabel
@@ -12,8 +10,7 @@ import numpy as np
 import pytest
 import tifffile
 from exr_files import read_exr
-
-ROOT = Path(__file__).resolve().parents[2]
+from render_command import render_command
 
 
 def _series(times=3):
@@ -61,11 +58,7 @@ def test_without_sequence_a_4d_file_imports_one_time_point(volray, tmp_path):
     np.testing.assert_allclose(scene_volumes.load_object(obj, np.eye(4), 1).volume.array, data[2], atol=1e-5)
 
 
-def _cli(*args):
-    done = subprocess.run([sys.executable, "-m", "tools.render_cli", *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300, check=False)
-    assert done.returncode == 0, done.stderr[-3000:]
-    return done
+_cli = partial(render_command, timeout=300, check=0)
 
 
 def test_the_batch_command_renders_a_4d_file_frame_by_frame(volray, tmp_path):

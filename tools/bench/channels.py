@@ -48,16 +48,11 @@ def main(argv=None) -> int:
     p.add_argument("--voxels", type=int, default=64)
     p.add_argument("--runs", type=int, default=7)
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
-    for path in (ROOT, ROOT / "tests" / "support"):
-        if str(path) not in sys.path:
-            sys.path.insert(0, str(path))
-    import bpy
-    from gpu_harness import run_on_gpu
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from tools.volray_dev import gpu_bench_session
 
-    from tools.volray_dev import registered_extension
-
-    registered_extension()
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    run_on_gpu = gpu_bench_session()
     result = run_on_gpu(lambda: measure(args.size, args.voxels, args.runs))
     for count, seconds in result.items():
         print(f"{count} channel(s): {seconds * 1000:.1f} ms per frame")

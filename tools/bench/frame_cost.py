@@ -128,16 +128,11 @@ def main(argv=None) -> int:
     p.add_argument("--baseline", default="", help="another raycast.py to time in the same rounds")
     p.add_argument("--out", default=str(ROOT / "out" / "bench" / "frame_cost.json"))
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
-    for path in (ROOT, ROOT / "tests" / "support"):
-        if str(path) not in sys.path:
-            sys.path.insert(0, str(path))
-    import bpy
-    from gpu_harness import run_on_gpu
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from tools.volray_dev import gpu_bench_session
 
-    from tools.volray_dev import registered_extension
-
-    registered_extension()
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    run_on_gpu = gpu_bench_session()
     baseline = load_baseline(args.baseline) if args.baseline else None
     sizes = [int(s) for s in args.sizes.split(",") if s]
     load_start = os.getloadavg()

@@ -141,13 +141,9 @@ def main(argv=None) -> int:
     # 2. VolRay on the GPU (Blender's gpu module inside a render engine's GPU context).
     import bpy
 
-    sys.path.insert(0, str(ROOT / "tests" / "support"))
-    from gpu_harness import run_on_gpu
+    from tools.volray_dev import gpu_bench_session
 
-    from tools.volray_dev import registered_extension
-
-    registered_extension()
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    run_on_gpu = gpu_bench_session()
     gl = run_on_gpu(lambda: __import__("gpu").platform.renderer_get())
     machine = machine_info()
     machine.update({"gl_renderer": gl, "blender": bpy.app.version_string})
