@@ -18,11 +18,37 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["MacroGrid", "build_macro_grid", "occupancy", "occupied_bounds", "range_max_table", "empty_distance",
-           "EMPTY_DISTANCE_CAP"]
+           "EMPTY_DISTANCE_CAP", "MAX_MACRO_CELLS", "macro_cell_for"]
 
 #: The largest distance ``empty_distance`` gives: farther cells get this, less than theirs (safe: a smaller empty
 #: cube). It bounds the build to 16 growth passes (under 0.05 s for a 128^3 grid) and still passes 31 cells a lookup.
 EMPTY_DISTANCE_CAP = 16
+
+#: The most cells a macro grid gets: its occupancy and distance field are rebuilt on every TF edit, about 24 ms for
+#: 2^18 cells on this machine (a 512^3 volume at 8-voxel cells, the largest grid a fixed size of 8 gave).
+MAX_MACRO_CELLS = 1 << 18
+#: The finest macro cell: 2 voxels, whose trilinear footprint (4 voxels a side) still leaves most cells of a
+#: sparse volume empty.
+MIN_MACRO_CELL = 2
+
+
+def macro_cell_for(shape, max_cells: int = MAX_MACRO_CELLS) -> int:
+    """The macro-cell size (voxels, a power of two) for a volume of ``shape`` (zyx): the smallest from
+    ``MIN_MACRO_CELL`` whose grid has at most ``max_cells`` cells. Finer cells find more of the empty space, and
+    the march's cost per segment does not grow with them (on llvmpipe every lane runs the lookup in every
+    iteration): with skipping, cells of 2 voxels take 0.67x the time of cells of 8 on the benchmark's sparse smoke
+    (56 x 64 x 64) and 0.74x on the CT phantom (96 x 80 x 64), and the same on a dense volume (384 x 384, step 1/2:
+    ``tools/bench/skipping_speed.py --alt cell8=gpu_shaders:8``).
+
+    >>> macro_cell_for((56, 64, 64)), macro_cell_for((189, 233, 197)), macro_cell_for((512, 512, 512))
+    (2, 4, 8)
+    >>> macro_cell_for((2048, 2048, 2048))
+    32
+    """
+    cell = MIN_MACRO_CELL
+    while int(np.prod([-(-int(n) // cell) for n in shape])) > max_cells:
+        cell *= 2
+    return cell
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import pyramid as pyramid_levels
-from .skipping import MacroGrid
+from .skipping import MacroGrid, macro_cell_for
 from .texture_formats import StoragePlan, ValueStats, plan_storage, value_stats
 
 __all__ = ["SLAB_BYTES", "STAGING_BYTES", "PreparationCancelled", "PreparedVolume", "prepare_steps",
@@ -147,8 +147,9 @@ def _reduce_xy(cells_z: np.ndarray, cell: int, reducer) -> np.ndarray:
     return cells_z
 
 
-def prepare_steps(array, cell: int = 8, pyramid: bool = True, slab_bytes: int | None = None):
+def prepare_steps(array, cell: int | None = None, pyramid: bool = True, slab_bytes: int | None = None):
     """Generator of the pass: yields ``(voxels done, voxels in all)`` after each slab, returns a ``PreparedVolume``.
+    ``cell``: the macro-cell size, default ``skipping.macro_cell_for`` the volume's shape.
 
     Slabs are whole multiples of ``cell`` planes (and even, for the pyramid's 2x2x2 blocks), so each macro cell
     and each pyramid block is reduced within one slab; the z footprint's extra plane on each side is read from
@@ -157,6 +158,7 @@ def prepare_steps(array, cell: int = 8, pyramid: bool = True, slab_bytes: int | 
     array = np.asarray(array) if not isinstance(array, np.ndarray) else array
     if array.ndim != 3 or min(array.shape) < 1:
         raise ValueError(f"volume array must be 3D with every size >= 1, got shape {array.shape}")
+    cell = macro_cell_for(array.shape) if cell is None else cell
     align = cell if cell % 2 == 0 else 2 * cell
     ranges = slab_ranges(array.shape, array.dtype.itemsize, align, SLAB_BYTES if slab_bytes is None else slab_bytes)
     total = array.size
@@ -180,7 +182,7 @@ def prepare_steps(array, cell: int = 8, pyramid: bool = True, slab_bytes: int | 
     return PreparedVolume(stats, plan_storage(array.dtype, stats), grid, levels)
 
 
-def prepare_volume(array, cell: int = 8, pyramid: bool = True, progress=None, text: str = "preparing",
+def prepare_volume(array, cell: int | None = None, pyramid: bool = True, progress=None, text: str = "preparing",
                    slab_bytes: int | None = None) -> PreparedVolume:
     """Run the pass to the end; ``progress(done, total, text)`` (default: the ``reporting`` sink, if any) is called
     after each slab and may raise ``PreparationCancelled`` to stop it.

@@ -22,7 +22,9 @@ __all__ = ["DrawItem", "Limits", "prepare_items", "make_draw_item", "make_bricke
            "preintegration_table", "bake_gradient_table", "with_scene_depth", "with_clipping_feature",
            "camera_distance"]
 
-MACRO_CELL = 8
+#: The macro-cell size in voxels: None picks it per volume (``core.skipping.macro_cell_for``); a number fixes it
+#: (the skipping benchmark compares sizes with it).
+MACRO_CELL: int | None = None
 GRADIENT_TABLE_SIZE = 256
 
 
@@ -31,7 +33,7 @@ class DrawItem:
     """One volume to draw: its GPU resources and where its texture box sits in the world.
 
     ``preintegration`` is needed with the 'preintegrated' feature, ``occupancy`` (and
-    ``macro_cell``, in voxels) with 'skipping'; ``isovalue`` (data units) in iso mode.
+    ``macro_cell``, in voxels: the occupancy grid's) with 'skipping'; ``isovalue`` (data units) in iso mode.
     """
 
     volume: GpuVolume
@@ -135,7 +137,7 @@ def prepare_items(array, texture_to_world, tf, *, step_world: float, voxel_size:
     tf_key = (tf.content_hash() if hasattr(tf, "content_hash") else id(tf), voxel_size)
     lut = resources.cached("lut", tf_key, lambda: tf.bake(voxel_size=voxel_size))
     item = DrawItem(None, resources.gpu_lut(tf_key, lambda: lut), np.asarray(texture_to_world, np.float64), mode,
-                    features, isovalue=isovalue, macro_cell=MACRO_CELL, volume_size=array.shape[::-1],
+                    features, isovalue=isovalue, volume_size=array.shape[::-1],
                     clipping=clipping if "clipping" in features else None)
     if "preintegrated" in features:
         _add_preintegration(item, lut, tf_key, resources)
@@ -157,11 +159,13 @@ def _add_preintegration(item, lut, tf_key, resources):
 
 def _add_skipping(item, array, lut, tf_key, data_key, resources):
     """Occupancy of the macro cells under this TF (and, with proxy_start, the faces around visible ones)."""
-    from ..core.skipping import build_macro_grid, occupancy, occupied_bounds, proxy_faces
+    from ..core.skipping import build_macro_grid, macro_cell_for, occupancy, occupied_bounds, proxy_faces
 
-    cell = MACRO_CELL
-    grid = resources.cached("macro_grid", (data_key, cell), lambda: build_macro_grid(array, cell) if data_key is None
+    cell = macro_cell_for(array.shape) if MACRO_CELL is None else MACRO_CELL
+    prepared = data_key is not None and cell == macro_cell_for(array.shape)  # the preparation pass built this grid
+    grid = resources.cached("macro_grid", (data_key, cell), lambda: build_macro_grid(array, cell) if not prepared
                             else preparation.prepared(array, data_key, resources).macro_grid)
+    item.macro_cell = grid.cell
     occ = resources.cached("occupancy", (data_key, tf_key, cell), lambda: occupancy(grid, lut.table[:, 3],
                                                                                    lut.domain))
     item.occupancy = resources.cached("occupancy_gpu", (data_key, tf_key, cell),

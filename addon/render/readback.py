@@ -11,7 +11,7 @@ import numpy as np
 
 from .textures import buffer_to_array
 
-__all__ = ["read_color", "read_depth"]
+__all__ = ["read_color", "read_depth", "wait_for"]
 
 
 def read_color(framebuffer, width: int, height: int, slot: int = 0, data=None):
@@ -27,3 +27,14 @@ def read_color(framebuffer, width: int, height: int, slot: int = 0, data=None):
 def read_depth(framebuffer, width: int, height: int) -> np.ndarray:
     """Window depth ``[height, width]`` in [0, 1] of a bound framebuffer (row 0 at the bottom)."""
     return buffer_to_array(framebuffer.read_depth(0, 0, width, height), (height, width))
+
+
+def wait_for(texture) -> None:
+    """Return once the GPU has finished drawing into ``texture`` (a colour target), as ``glFinish`` would: one
+    texel is read back. The benchmark times ray casting with it in the scope of a peer's ``Render()`` plus
+    ``glFinish``, with no frame read back on either side."""
+    import gpu
+
+    framebuffer = gpu.types.GPUFrameBuffer(color_slots=(texture,))
+    with framebuffer.bind():
+        framebuffer.read_color(0, 0, 1, 1, 4, 0, "FLOAT")

@@ -2,6 +2,7 @@
 copy give the one-texture image; a file's pyramid is stored by the preparation and found by the viewport's call."""
 
 import numpy as np
+import pytest
 from gpu_harness import run_on_gpu
 from scenes import camera, smooth_random_volume, smooth_tf, world_voxel
 
@@ -25,20 +26,24 @@ def _render(array, tf, view, proj, limits, resources=None, data_key=None, featur
     return run_on_gpu(job)
 
 
-def test_staging_budget_bricks_equal_one_texture():
+@pytest.mark.parametrize("features", [(), ("skipping",)])
+def test_staging_budget_bricks_equal_one_texture(features):
     from volray.addon.render.draw_items import Limits
 
     array = smooth_random_volume((24, 20, 28))
     tf = smooth_tf()
     view, proj = camera("outside")
-    whole, shapes = _render(array, tf, view, proj, Limits())
+    whole, shapes = _render(array, tf, view, proj, Limits(), features=features)
     staging = 4 * 3000  # float32 bytes of at most 3000 voxels per upload
-    bricked, brick_shapes = _render(array, tf, view, proj, Limits(staging_bytes=staging))
+    bricked, brick_shapes = _render(array, tf, view, proj, Limits(staging_bytes=staging), features=features)
     assert len(shapes) == 1 and len(brick_shapes) >= 8
     assert all(int(np.prod(s)) * 4 <= staging for s in brick_shapes)
     assert np.abs(bricked.color - whole.color).max() < 2e-5
-    np.testing.assert_array_equal(bricked.samples, whole.samples)
     assert whole.color[..., 3].max() > 0.05
+    if not features:  # every segment of the volume's grid is integrated once, by the brick owning its front
+        np.testing.assert_array_equal(bricked.samples, whole.samples)
+    else:  # each brick restarts the walk over empty cells, so the segment found leaving them may differ
+        assert abs(float(bricked.samples.sum()) / float(whole.samples.sum()) - 1.0) < 0.01
 
 
 def test_preparation_stores_the_pyramid_and_preview_level_reads_it(tmp_path, monkeypatch):

@@ -11,7 +11,7 @@ def refuse_readbacks(monkeypatch):
         raise AssertionError("a viewport path read pixels back from the GPU")
 
     for module in (readback, raycast, mesh_pass):
-        for name in ("read_color", "read_depth"):
+        for name in ("read_color", "read_depth", "wait_for"):
             if hasattr(module, name):
                 monkeypatch.setattr(module, name, refuse)
 

@@ -282,13 +282,15 @@ VALIDATION_NOTE = (
     "silhouette, a step where rays leave through the far faces), within the bound in RMSE, over it in max error.")
 
 
-SCOPE_NOTE = ("Ray casting: VolRay's `FrameResult.seconds` (draw and read-back), VTK's `Render()` + glFinish, "
+SCOPE_NOTE = ("Ray casting: VolRay's draw until the GPU has finished it (`render_frame_gpu`, the viewport's frame, "
+              "then `readback.wait_for`: one texel read), VTK's `Render()` + glFinish, neither reading its image back; "
               "Cycles' and EEVEE's render call minus the same render at a few pixels (sync, grid build, shaders and "
               "file write: an estimate, Blender does not time its phases apart), but at least a tenth of the call "
               "(where the few-pixel render takes as long as the full one, as for Cycles' unbiased integrator and "
               "EEVEE's coarse froxels, that tenth is reported: a lower bound that favours the peer). Whole frame: "
-              "VolRay adds its upload and table builds, VTK its 8-bit read-back, Blender is the whole render call "
-              "with the EXR write. Compile and first-frame costs are in `report.md`, apart.")
+              "VolRay's `render_frame` (draw and float read-backs) plus its upload and table builds, VTK adds its "
+              "8-bit read-back, Blender is the whole render call with the EXR write. Compile and first-frame costs "
+              "are in `report.md`, apart.")
 
 
 def readme_block_lines(results, json_path: str = "docs/bench/results.json") -> list:

@@ -73,11 +73,11 @@ def _lattice(image, stride):
 
 def run_scene(scene, reference, methods, width, height, runs, warmup, stride, log=print) -> list:
     """Time every method and step on the GPU and measure its error; returns result records."""
-    from volray.addon.render import draw_items, raycast, textures
+    from volray.addon.render import draw_items, raycast, readback, textures
     from volray.addon.render.params import MarchSettings
 
     from .floors import bench_error
-    from .pow_variant import pow_lut_table, render_pow_frame
+    from .pow_variant import draw_pow_frame, pow_lut_table, render_pow_frame
 
     view, proj = scene_camera(scene, width, height)
     records = []
@@ -106,18 +106,33 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                     return render_pow_frame(item, scene.ref_length, view, proj, width, height, settings, cache)
                 return raycast.render_frame([item], view, proj, width, height, settings, cache=cache)
 
+            def ray_cast(method=method, item=item, settings=settings, cache=cache):
+                """Seconds of the draw until the GPU has finished it, nothing read back: the scope of VTK's
+                ``Render()`` plus ``glFinish`` (and of a viewport frame)."""
+                start = time.perf_counter()
+                if method.family == "pow":
+                    target = draw_pow_frame(item, scene.ref_length, view, proj, width, height, settings, cache)
+                else:
+                    target = raycast.render_frame_gpu([item], view, proj, width, height, settings, cache=cache).color
+                readback.wait_for(target)
+                return time.perf_counter() - start
+
             first = frame()  # compiles the variant on first use (timed apart), then warms up
             for _ in range(max(warmup - 1, 0)):
                 frame()
-            setups.append({"step_voxels": step_voxels, "step": step, "item": item, "frame": frame, "first": first,
-                           "setup_seconds": setup_seconds, "times": [], "cpu": [], "result": first})
-        # The timed frames go round the steps (a machine whose load changes slows every step alike).
+            ray_cast()
+            setups.append({"step_voxels": step_voxels, "step": step, "item": item, "frame": frame,
+                           "ray_cast": ray_cast, "first": first, "setup_seconds": setup_seconds, "times": [],
+                           "cpu": [], "whole": [], "result": first})
+        # The timed frames go round the steps (a machine whose load changes slows every step alike). Each run
+        # times the ray casting alone (draw to GPU finish), then the whole frame with its read-back.
         for _ in range(runs):
             for entry in setups:
                 cpu_start = time.process_time()
-                entry["result"] = result = entry["frame"]()
+                entry["times"].append(entry["ray_cast"]())
                 entry["cpu"].append(time.process_time() - cpu_start)
-                entry["times"].append(result.seconds)
+                entry["result"] = result = entry["frame"]()
+                entry["whole"].append(result.seconds)
         for entry in setups:
             item, first, result, step_voxels = entry["item"], entry["first"], entry["result"], entry["step_voxels"]
             stats = timing_stats(entry["times"])
@@ -130,7 +145,8 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                 "step_voxels": step_voxels, "step_world": entry["step"], "width": width, "height": height,
                 "time": stats, "cpu_time": timing_stats(entry["cpu"]),
                 # A batch frame also uploads the volume and builds its tables: the whole-frame scope of the peers.
-                "frame_time": timing_stats([t + entry["setup_seconds"] for t in entry["times"]]),
+                "frame_time": timing_stats([t + entry["setup_seconds"] for t in entry["whole"]]),
+                "readback_seconds": float(np.median(entry["whole"]) - stats["median"]),
                 "compile_seconds": first.stats.get("compile_seconds", 0.0), "first_frame_seconds": first.seconds,
                 "setup_seconds": entry["setup_seconds"], "samples": samples,
                 "samples_per_second": samples / stats["median"] if stats["median"] > 0 else None,

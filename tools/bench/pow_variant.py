@@ -51,6 +51,15 @@ def get_pow_shader(ref_length_world: float):
     return shader, time.perf_counter() - start
 
 
+def draw_pow_frame(item, ref_length_world, view, projection, width, height, march, cache):
+    """The pow variant's draw alone, nothing read back (the ray-casting scope): returns the colour target."""
+    from volray.addon.render.raycast import draw_item_on_gpu
+
+    shader, _compile_seconds = get_pow_shader(ref_length_world)
+    draw_item_on_gpu(item, view, projection, width, height, march, shader=shader, cache=cache)
+    return cache.targets(width, height).color
+
+
 def render_pow_frame(item, ref_length_world, view, projection, width, height, march, cache=None):
     """``raycast.render_frame`` for one item with the pow variant: a ``FrameResult`` (``cache``: a
     ``raycast.FrameCache`` kept across frames, as the renderer's own frames keep one)."""

@@ -72,7 +72,9 @@ def main(argv=None) -> int:
     parser.add_argument("--size", type=int, default=384)
     parser.add_argument("--scenes", default="dense,smoke,ct")
     parser.add_argument("--cap", type=int, default=None, help="empty_distance cap of this tree's items")
-    parser.add_argument("--cell", type=int, default=8, help="macro-cell size (voxels) of this tree's items")
+    parser.add_argument("--cell", type=int, default=None,
+                        help="macro-cell size (voxels) of this tree's items (default: per volume, "
+                             "core.skipping.macro_cell_for)")
     parser.add_argument("--variants", default="plain,skip,skip+proxy,preint,preint+skip")
     args = parser.parse_args(argv)
 
@@ -139,7 +141,7 @@ def main(argv=None) -> int:
                     alt_name, folder = alt.split("=", 1)
                     folder, _, cell = folder.partition(":")
                     programs[alt_name] = compile_from(Path(folder), key)
-                    items[alt_name] = make_item(int(cell or args.cell))
+                    items[alt_name] = make_item(int(cell) if cell else args.cell)
                 caches = {k: raycast.FrameCache() for k in programs}
                 times = {k: [] for k in programs}
                 results = {}

@@ -16,8 +16,9 @@ Setup, matched to VolRay's model where VTK allows it:
   the stored integers, as VolRay's R8 / R16 do), float32 otherwise;
 * camera: the same view and projection matrices as VolRay's (checked: VTK's model-view and projection
   matrices are read back and their largest difference from VolRay's is stated in the notes);
-* timing: ``Render()`` plus ``WaitForCompletion()`` (glFinish), the same scope as VolRay's frame (which
-  ends when its read-back has the pixels); VTK's own read-back is timed apart (``readback_seconds``);
+* timing: ``Render()`` plus ``WaitForCompletion()`` (glFinish), the same scope as VolRay's ray casting (its
+  draw until the GPU has finished it, nothing read back); each side's read-back is timed apart and is in
+  ``frame_time``;
 * read-back: RGBA from the off-screen framebuffer, which is 8 bits per channel: VTK's output is
   quantised to 1/255, so its max error cannot go below ~0.5/255 = 1.96e-3 and the 1e-3 target is out
   of reach by construction; its floor (``floors.quantization_floor``: the reference itself rounded to
