@@ -298,12 +298,13 @@ def _richardson(difference: float, ratio: float, order: float) -> float:
 
 def _faster_skipping(render, setting: QualitySetting, coarse):
     """``(setting with the faster skipping, seconds spent)``, from the frame at twice its step: the one drawn
-    (``coarse``) and three more, the two ways alternating, medians of two."""
+    (``coarse``) and five more, the two ways alternating, medians of three, after one untimed frame of the other
+    way (a variant's first frame may build its program or tables: llvmpipe compiles a shader on its first draw)."""
     times = {setting.skipping: [float(getattr(coarse, "seconds", 0.0))], not setting.skipping: []}
-    spent = 0.0
-    for skipping in (not setting.skipping, setting.skipping, not setting.skipping):
-        seconds = float(getattr(render(replace(setting, step_voxels=2.0 * setting.step_voxels, skipping=skipping)),
-                            "seconds", 0.0))
+    coarse_step = replace(setting, step_voxels=2.0 * setting.step_voxels)
+    spent = float(getattr(render(replace(coarse_step, skipping=not setting.skipping)), "seconds", 0.0))
+    for skipping in (not setting.skipping, setting.skipping) * 2 + (not setting.skipping,):
+        seconds = float(getattr(render(replace(coarse_step, skipping=skipping)), "seconds", 0.0))
         times[skipping].append(seconds)
         spent += seconds
     faster = min(times, key=lambda key: (float(np.median(times[key])), key != setting.skipping))
@@ -318,16 +319,19 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step:
     (half its cost); the Richardson estimate uses the order the probes observed on this frame, the lower of their
     last two (``certify_order``: the pair ``s, 2 s`` usually lies above the probes' finest, where the order may
     still be lower), clipped to [1, 3].
-    Over the target, the step shrinks by what the estimate asks for (``0.9 (budget / e)^(1/p)``, between 1/4 and
-    0.9 of it) and the frame is drawn again. Each estimate compares frames at least 2x apart in step: where the
-    step is at least halved, the previous frame is the coarse one; where it shrinks less, a frame at twice the new
-    step is drawn beside it (half its cost) rather than settling for half the step, up to 2x finer than needed.
+    Over the target, the frame is first compared with the one at ``s / 2`` (twice its cost), whose difference
+    measures the frame's own error, ``e(s) = max |I(s) - I(s/2)| / (1 - 2^-p)``, without the coarser frame's
+    erratic worst pixels. Where that is over too, the step shrinks by what the estimate asks for
+    (``0.9 (budget / e)^(1/p)``, between 1/4 and 0.9 of it) and the frame is drawn again. Each estimate compares
+    frames at least 2x apart in step: where the step is at least halved, the previous frame is the coarse one;
+    where it shrinks less, a frame at twice the new step is drawn beside it (half its cost) rather than settling
+    for half the step, up to 2x finer than needed.
     ``choice.estimate`` becomes the full frame's.
 
-    ``check_skipping``: the frame at ``2 s`` is also drawn with empty-space skipping toggled, twice each way
-    (alternating); the faster (median) is kept. Skipping changes no pixel, but on a dense volume it only costs
-    (1.3 to 1.5x on the benchmark's box and ramp at 512 x 512, llvmpipe) and the probes' lattice does not predict
-    the full frame's time. Only for a ``render`` that honours ``setting.skipping``.
+    ``check_skipping``: the frame at ``2 s`` is also drawn with empty-space skipping toggled, three times each way
+    (alternating, after a warm-up); the faster (median) is kept. Skipping changes no pixel, but on a dense volume
+    it only costs (1.3 to 1.5x on the benchmark's box and ramp at 512 x 512, llvmpipe) and the probes' lattice does
+    not predict the full frame's time. Only for a ``render`` that honours ``setting.skipping``.
     """
     setting, target = choice.setting, choice.target
     bias = 1.0 - setting.early_termination
@@ -339,10 +343,22 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step:
     if check_skipping:
         setting, seconds = _faster_skipping(render, setting, coarse)
         check_seconds += seconds
+    fine_checked = False
     for attempt in range(max_retries + 1):
         step_error = _richardson(_max_diff(result.color, coarse.color), ratio, order)
         if step_error <= budget or attempt == max_retries:
             break
+        if not fine_checked and 0.5 * setting.step_voxels >= min_step:
+            # Over the budget against the coarser frame: measure the frame's own error against the frame at half
+            # its step instead, e(s) = max |I(s) - I(s/2)| / (1 - 2^-p). It does not depend on the coarser frame,
+            # whose worst pixels may be erratic (a step where a ray's samples fall badly; the smoke at 128 x 128:
+            # 4.0e-3 at step 0.80 but 2.9e-3 at 0.90). Where that is over too, it sets the refinement.
+            fine_checked = True
+            fine = render(replace(setting, step_voxels=0.5 * setting.step_voxels))
+            check_seconds += float(getattr(fine, "seconds", 0.0))
+            step_error = _max_diff(result.color, fine.color) / (1.0 - 2.0 ** -order)
+            if step_error <= budget:
+                break
         factor = float(np.clip(0.9 * (budget / step_error) ** (1.0 / order), 0.25, 0.9))
         if setting.step_voxels * factor < min_step:  # no finer step is taken: the estimate stands, not met
             break

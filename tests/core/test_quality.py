@@ -187,6 +187,36 @@ def test_the_certificate_refines_the_step_by_what_the_estimate_asks_not_by_half(
     assert any(abs(s.step_voxels - 2 * final) < 1e-12 for s in calls)  # its pair: the frame at twice its step
 
 
+def test_an_erratic_coarser_frame_does_not_refine_a_frame_that_meets_the_target():
+    """The frame at twice the chosen step has a worst pixel far off the law (a step where a ray's samples fall
+    badly: the smoke at 128 x 128 was 4.0e-3 off at step 0.80 but 2.9e-3 at 0.90), so the pair s, 2 s over-estimates
+    the frame's error. The frame at s / 2 measures the frame's own error, which meets the target: no refinement,
+    and the estimate is still not optimistic."""
+    from volray.addon.core.quality import certify_frame
+
+    probe, _true_error, _calls = law(0.01, 2.0, 0.01, 2.0)
+    law_frame, true_error, calls = law(0.01, 2.0, 0.01, 2.0)
+    erratic = np.zeros(EXACT.shape)
+    erratic[3, 5, 0] = 0.02
+
+    def full(setting):
+        result = law_frame(setting)
+        if setting.step_voxels > 0.45:  # only the coarser frames of the pairs
+            result.color = result.color + erratic
+        return result
+
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    assert 2 * choice.setting.step_voxels > 0.45 >= choice.setting.step_voxels
+    _result, certified = certify_frame(full, choice)
+    assert certified.certified and certified.setting.step_voxels == choice.setting.step_voxels
+    assert true_error(certified.setting) <= certified.estimate <= 1e-3
+    assert any(abs(s.step_voxels - 0.5 * choice.setting.step_voxels) < 1e-12 for s in calls)
+    # without the erratic pixel the pair s, 2 s certifies it alone: the frame at s / 2 is not drawn
+    calls.clear()
+    _result, plain = certify_frame(law_frame, choice)
+    assert plain.certified and min(s.step_voxels for s in calls) == choice.setting.step_voxels
+
+
 def test_the_certificate_is_not_optimistic_where_the_order_still_rises_at_the_probes_finest_steps():
     """Error C s^3 / (s + 0.3): order 2 at coarse steps rising to 3 at fine ones (pre-integration on the CT
     phantom: 1.6 at steps 1 to 1/2, 2.1 at 1/2 to 1/4). The frame's pair s, 2 s lies above the probes' finest

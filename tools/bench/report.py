@@ -463,6 +463,17 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
                      f"{_fmt(s.get('slope_rmse'))} | {s['points']} | {_fmt(s.get('floor_max_abs'))} | "
                      f"{_fmt(s.get('slope_all_points'))} |")
     lines.append("")
+    if results.get("preint_vs_plain"):
+        lines += ["## Pre-integration against plain sampling (max abs error at the same step)", "",
+                  "Met where pre-integration's error is at most 1.1x plain sampling's, or where both are within the "
+                  "run's float32 floor (the same floor as the slope fits).", "",
+                  "| scene | size | step (voxel) | pre-integrated | plain | ratio | at the floor | met |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in results["preint_vs_plain"]:
+            lines.append(f"| {r['scene']} | {r['width']} | {r['step_voxels']:g} | {_fmt(r['preint_max_abs'])} | "
+                         f"{_fmt(r['plain_max_abs'])} | {r['ratio']:.2f} | {'yes' if r['at_floor'] else 'no'} | "
+                         f"{'yes' if r['meets'] else 'no'} |")
+        lines.append("")
     for scene, info in results["scenes"].items():
         lines += [f"## Scene `{scene}`: {info['title']}", "", info["notes"], "",
                   f"Reference: {info['reference']['seconds']:.1f} s to compute"

@@ -216,6 +216,7 @@ def main(argv=None) -> int:
                "machine": machine, "config": config, "scenes": scene_info, "records": records, "peers": peers,
                "max_error": max_error_records}
     results["slopes"] = slopes(records)
+    results["preint_vs_plain"] = preint_vs_plain(records)
     results["headline"] = report.headline(results)
     results["equal_error"] = report.equal_error_rows(results)
     results["frame_cost"] = report.frame_cost_rows(results)
@@ -298,6 +299,37 @@ def slopes(records) -> list:
         out.append({"scene": scene, "method": method, "width": width, "slope": s, "intercept": c,
                     "slope_rmse": s_rmse, "slope_all_points": s_all, "floor_max_abs": floor_max,
                     "floor_rmse": floor_rmse, "points": sum(e > floor_max for e in errors)})
+    return out
+
+
+#: Pre-integration may be this much above plain sampling's max error at the same step (issue 13).
+PREINT_TOLERANCE = 1.1
+
+
+def preint_vs_plain(records) -> list:
+    """Per scene, image size and step: pre-integration's max error over plain sampling's (methods ``preint`` and
+    ``extinction``), and whether it is at most ``PREINT_TOLERANCE`` times it or both lie within the run's arithmetic
+    floor (``arithmetic_floors``: float32 rounding, which neither method can go below).
+
+    >>> rows = [{"renderer": "volray", "scene": "a", "method": m, "width": 8, "step_voxels": 1.0,
+    ...          "error": {"max_abs": e, "rmse": e}} for m, e in (("extinction", 1e-3), ("preint", 4e-4))]
+    >>> [(r["ratio"], r["meets"]) for r in preint_vs_plain(rows)]
+    [(0.4, True)]
+    """
+    out = []
+    by_key = {(r["scene"], r.get("width") or 0, r["step_voxels"], r["method"]): r["error"] for r in records
+              if r["renderer"] == "volray" and r.get("error") and r["method"] in ("extinction", "preint")}
+    for scene, width, step, method in sorted(by_key):
+        if method != "preint" or (scene, width, step, "extinction") not in by_key:
+            continue
+        mine, plain = by_key[scene, width, step, "preint"]["max_abs"], by_key[scene, width, step, "extinction"][
+            "max_abs"]
+        floor = arithmetic_floors(records, width)[0]
+        ratio = mine / plain if plain > 0 else (1.0 if mine == 0 else float("inf"))
+        out.append({"scene": scene, "width": width, "step_voxels": step, "preint_max_abs": mine,
+                    "plain_max_abs": plain, "ratio": round(ratio, 4), "floor_max_abs": floor,
+                    "at_floor": mine <= floor and plain <= floor,
+                    "meets": ratio <= PREINT_TOLERANCE or (mine <= floor and plain <= floor)})
     return out
 
 

@@ -18,6 +18,7 @@ every macro cell visible: skipping's pure overhead), ``smoke`` and ``ct`` (the b
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 from pathlib import Path
@@ -25,6 +26,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
+#: Shader variants timed: name -> (mode, features). ``fetch`` is the fetch-only mode, the march's throughput limit.
+VARIANTS = {"plain": ("composite", ()), "skip": ("composite", ("skipping",)),
+            "skip+proxy": ("composite", ("skipping", "proxy_start")), "preint": ("composite", ("preintegrated",)),
+            "preint+skip": ("composite", ("preintegrated", "skipping")), "fetch": ("fetch_only", ())}
 
 
 def _scenes(names):
@@ -75,7 +80,9 @@ def main(argv=None) -> int:
     parser.add_argument("--cell", type=int, default=None,
                         help="macro-cell size (voxels) of this tree's items (default: per volume, "
                              "core.skipping.macro_cell_for)")
-    parser.add_argument("--variants", default="plain,skip,skip+proxy,preint,preint+skip")
+    parser.add_argument("--variants", default="plain,skip,skip+proxy,preint,preint+skip",
+                        help="comma-separated, of: " + ", ".join(VARIANTS))
+    parser.add_argument("--json", type=Path, default=None, help="write the rows here")
     args = parser.parse_args(argv)
 
     sys.path.insert(0, str(ROOT))
@@ -91,8 +98,6 @@ def main(argv=None) -> int:
     from volray.addon.render import draw_items, raycast
     from volray.addon.render.params import MarchSettings
 
-    variants = {"plain": (), "skip": ("skipping",), "skip+proxy": ("skipping", "proxy_start"),
-                "preint": ("preintegrated",), "preint+skip": ("preintegrated", "skipping")}
     base_upload = _base_upload(args.base) if args.base else None
 
     def compile_from(directory, key):
@@ -111,19 +116,19 @@ def main(argv=None) -> int:
         for name, (array, t2w, tf, voxel, cam) in _scenes(args.scenes.split(",")).items():
             view, proj = cam(w, h)
             for vname in args.variants.split(","):
-                feats = variants[vname]
+                mode, feats = VARIANTS[vname]
                 step = 0.5 * voxel
                 settings = MarchSettings(step, early_termination=1.0)
-                key = gs.shader_key("composite", feats)
+                key = gs.shader_key(mode, feats)
 
-                def make_item(cell, cap=None, feats=feats, step=step, scene=(array, t2w, tf, voxel)):
+                def make_item(cell, cap=None, mode=mode, feats=feats, step=step, scene=(array, t2w, tf, voxel)):
                     array, t2w, tf, voxel = scene
                     saved, draw_items.MACRO_CELL = draw_items.MACRO_CELL, cell
                     saved_cap = skipping.EMPTY_DISTANCE_CAP
                     skipping.EMPTY_DISTANCE_CAP = cap or saved_cap
                     try:
                         return draw_items.make_draw_item(array, t2w, tf, step_world=step, voxel_size=voxel,
-                                                         mode="composite", features=feats)
+                                                         mode=mode, features=feats)
                     finally:
                         draw_items.MACRO_CELL = saved
                         skipping.EMPTY_DISTANCE_CAP = saved_cap
@@ -152,6 +157,7 @@ def main(argv=None) -> int:
                         if run >= 2:
                             times[k].append(f.seconds)
                         results[k] = f
+                gs._cache[key] = programs["new"]  # the product's program again for whatever draws next
                 row = {"scene": name, "variant": vname}
                 for k in programs:
                     row[k] = (statistics.median(times[k]), results[k].total_samples)
@@ -162,7 +168,12 @@ def main(argv=None) -> int:
                 print(_line(row), flush=True)
         return rows
 
-    run_on_gpu(job)
+    rows = run_on_gpu(job)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"command": "python -m tools.bench.skipping_speed " + " ".join(
+            sys.argv[1:] if argv is None else argv), "size": args.size, "runs": args.runs, "rows": rows}, indent=1),
+            encoding="utf-8")
     return 0
 
 
