@@ -187,7 +187,17 @@ def _run_line(results, json_path) -> str:
     return (f"**{kind} run** of {scenes} (`{cfg.get('command', './volray bench')}`, {sizes}{only}, "
             f"{_num(results.get('wall_seconds', 0)) / 60:.0f} min{lattice}) on {machine.get('summary', '?')}; "
             f"load average {_r(load[0])} at the start and {_r(load[1])} at the end (a shared machine: other "
-            f"processes slow both sides); generated {results.get('generated', '?')}, from `{json_path}`.")
+            f"processes slow both sides){_drift(machine)}; generated {results.get('generated', '?')}, from "
+            f"`{json_path}`.")
+
+
+def _drift(machine) -> str:
+    d = machine.get("drift")
+    if not d:
+        return ""
+    return (f"; machine drift: a fixed VolRay frame ({d['scene']} fetch-only, {d['size']} x {d['size']}) took "
+            f"{d['before'] * 1e3:.1f} ms before VolRay's sweep and {d['after'] * 1e3:.1f} ms after the peers "
+            f"(x{d['ratio']:.2f})")
 
 
 def _validation_lines(results) -> list:

@@ -167,6 +167,26 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
     return records
 
 
+def drift_probe(scene, width, height, runs: int = 9) -> float:
+    """Median seconds of one fixed frame (the scene's fetch-only march at step 1 voxel, drawn until the GPU has
+    finished it): timed before VolRay's sweep and again after the peers, its ratio says how much the machine's
+    speed drifted between the two sides' measurements (a shared machine)."""
+    from volray.addon.render import draw_items, raycast, readback
+    from volray.addon.render.params import MarchSettings
+
+    view, proj = scene_camera(scene, width, height)
+    item = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf, step_world=scene.voxel_size,
+                                     voxel_size=scene.voxel_size, mode="fetch_only")
+    settings, cache = MarchSettings(scene.voxel_size), raycast.FrameCache()
+    times = []
+    for run in range(runs + 2):
+        start = time.perf_counter()
+        readback.wait_for(raycast.render_frame_gpu([item], view, proj, width, height, settings, cache=cache).color)
+        if run >= 2:
+            times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
 def _gpu_bytes(item) -> int:
     total = item.volume.gpu_bytes + item.lut.size * 16
     if item.preintegration is not None:

@@ -148,6 +148,9 @@ def main(argv=None) -> int:
     machine = machine_info()
     machine.update({"gl_renderer": gl, "blender": bpy.app.version_string})
     machine["summary"] = f"{machine['cpu']} ({machine['cores']} cores), OpenGL {gl}, Blender {bpy.app.version_string}"
+    drift_scene = scenes.get("ct") or next(iter(scenes.values()))
+    drift = {"scene": drift_scene.name, "size": sizes[-1], "before": run_on_gpu(
+        lambda: methods.drift_probe(drift_scene, sizes[-1], sizes[-1]))}
     records, max_error_records = [], []
     scene_info = {}
     for n, scene in scenes.items():
@@ -206,6 +209,11 @@ def main(argv=None) -> int:
                                                                    "reason": info["failure"]})
                     peers[peer]["notes"].append(f"{tag} FAILED: {info['failure']}")
 
+    drift["after"] = run_on_gpu(lambda: methods.drift_probe(drift_scene, sizes[-1], sizes[-1]))
+    drift["ratio"] = drift["after"] / drift["before"]
+    machine["drift"] = drift
+    log(f"machine drift: {drift['scene']} fetch-only frame {drift['before'] * 1e3:.1f} ms before VolRay's sweep, "
+        f"{drift['after'] * 1e3:.1f} ms after the peers (x{drift['ratio']:.2f})")
     machine["loadavg_start"], machine["loadavg_end"] = list(load_start), list(os.getloadavg())
     config = {"quick": quick, "width": sizes[0], "height": sizes[0], "sizes": sizes, "runs": runs, "warmup": warmup,
               "error_stride": stride_for(sizes[0]), "error_stride_by_size": {str(s): stride_for(s) for s in sizes},
