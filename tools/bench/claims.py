@@ -17,7 +17,16 @@ import math
 import numpy as np
 
 from .floors import FLOOR_FACTOR, floor_ratios
-from .report import ERROR_TARGETS, REAL_SCENES, _widths, fetch_share_rows, peer_points, time_to_error, volray_points
+from .report import (
+    ERROR_TARGETS,
+    REAL_SCENES,
+    _widths,
+    drift_clause,
+    fetch_share_rows,
+    peer_points,
+    time_to_error,
+    volray_points,
+)
 
 METRICS = (("max_abs", "max error"), ("rmse", "RMSE"))
 CLOCKS = (("time", "ray casting"), ("frame_time", "whole frame"))
@@ -187,17 +196,8 @@ def _run_line(results, json_path) -> str:
     return (f"**{kind} run** of {scenes} (`{cfg.get('command', './volray bench')}`, {sizes}{only}, "
             f"{_num(results.get('wall_seconds', 0)) / 60:.0f} min{lattice}) on {machine.get('summary', '?')}; "
             f"load average {_r(load[0])} at the start and {_r(load[1])} at the end (a shared machine: other "
-            f"processes slow both sides){_drift(machine)}; generated {results.get('generated', '?')}, from "
+            f"processes slow both sides){drift_clause(machine)}; generated {results.get('generated', '?')}, from "
             f"`{json_path}`.")
-
-
-def _drift(machine) -> str:
-    d = machine.get("drift")
-    if not d:
-        return ""
-    return (f"; machine drift: a fixed VolRay frame ({d['scene']} fetch-only, {d['size']} x {d['size']}) took "
-            f"{d['before'] * 1e3:.1f} ms before VolRay's sweep and {d['after'] * 1e3:.1f} ms after the peers "
-            f"(x{d['ratio']:.2f})")
 
 
 def _validation_lines(results) -> list:

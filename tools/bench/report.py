@@ -568,12 +568,23 @@ REAL_END = "<!-- bench-real-data:end -->"
 REAL_RESULTS = "mri_results.json"
 
 
+def drift_clause(machine: dict) -> str:
+    """"; machine drift: ..." from results.json's ``machine.drift`` (a fixed VolRay frame timed before VolRay's sweep
+    and after the peers), or "" for a run without it."""
+    d = machine.get("drift")
+    if not d:
+        return ""
+    return (f"; machine drift: a fixed VolRay frame ({d['scene']} fetch-only, {d['size']} x {d['size']}) took "
+            f"{d['before'] * 1e3:.1f} ms before VolRay's sweep and {d['after'] * 1e3:.1f} ms after the peers "
+            f"(x{d['ratio']:.2f})")
+
+
 def readme_real_data_lines(results: dict, json_path: str = f"docs/bench/{REAL_RESULTS}") -> list:
     """The README's real-data block: equal-error speed-ups against each peer, and the frame-cost ratio."""
     machine = results["machine"]
     lines = [f"From `{json_path}` ({results.get('generated', '?')}; {machine.get('summary', '?')}; load average "
              f"{_fmt((machine.get('loadavg_start') or [None])[0])} at the start, "
-             f"{_fmt((machine.get('loadavg_end') or [None])[0])} at the end).", "",
+             f"{_fmt((machine.get('loadavg_end') or [None])[0])} at the end{drift_clause(machine)}).", "",
              "| scene | size | peer | target | VolRay | VolRay method | peer | VolRay speed-up | in CPU time |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for row in equal_error_rows(results):

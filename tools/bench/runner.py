@@ -153,6 +153,31 @@ def main(argv=None) -> int:
         lambda: methods.drift_probe(drift_scene, sizes[-1], sizes[-1]))}
     records, max_error_records = [], []
     scene_info = {}
+    # Peers, each in its own process (isolated crashes, own timing and memory).
+    peers = {peer: {"summary": "", "notes": []} for peer in peer_names}
+    only = peer_sizes(args.peer_sizes, sizes)
+
+    def run_peer_scene(peer, n):
+        for size in only.get(peer, sizes):
+            log(f"peer {peer}: scene {n} at {size}x{size}")
+            folder = out / "peers" / (f"{size}x{size}" if len(sizes) > 1 else "")
+            recs, info = run_peer(peer, n, quick, size, size, runs, folder, log)
+            ref, _ = refs[n, size]
+            for r in recs:
+                score_peer_record(r, scenes[n], ref, stride_for(size))
+                e = r.get("error")
+                if e:
+                    log(f"  {peer:7s} {n:6s} {json.dumps(r['settings'])[:60]:60s} "
+                        f"{r['time']['median'] * 1e3:9.1f} ms max {e['max_abs']:.2e} rmse {e['rmse']:.2e} "
+                        f"floor {_sci(r['floor']['max_abs'])} / {_sci(r['floor']['rmse'])}")
+            records.extend(recs)
+            peers[peer]["summary"] = info.get("summary", peers[peer]["summary"])
+            tag = f"[{n}]" if len(sizes) == 1 else f"[{n} {size}x{size}]"
+            peers[peer]["notes"] += [f"{tag} {x}" for x in info.get("notes", [])]
+            if info.get("failure"):
+                peers[peer].setdefault("failures", []).append({"scene": n, "size": size, "reason": info["failure"]})
+                peers[peer]["notes"].append(f"{tag} FAILED: {info['failure']}")
+
     for n, scene in scenes.items():
         scene_info[n] = {"title": scene.title, "notes": scene.notes, "shape_zyx": list(scene.array.shape),
                          "dtype": str(scene.array.dtype), "voxel_size": scene.voxel_size,
@@ -179,35 +204,15 @@ def main(argv=None) -> int:
                 o, d = pixel_rays(*scene_camera(scene, size, size), size, size)
                 scene_info[n]["reference_vs_closed_form"] = float(
                     np.abs(scene.exact(o[::stride, ::stride], d[::stride, ::stride]) - ref).max())
+        for peer in INTERLEAVED_PEERS:  # right after VolRay's frames of the same scene
+            if peer in peer_names and n in peer_scenes:
+                run_peer_scene(peer, n)
 
-    # 3. Peers, each in its own process (isolated crashes, own timing and memory).
-    peers = {}
-
-    only = peer_sizes(args.peer_sizes, sizes)
+    # 3. The other peers, after every scene.
     for peer in peer_names:
-        peers[peer] = {"summary": "", "notes": []}
-        for n in peer_scenes:
-            for size in only.get(peer, sizes):
-                log(f"peer {peer}: scene {n} at {size}x{size}")
-                folder = out / "peers" / (f"{size}x{size}" if len(sizes) > 1 else "")
-                recs, info = run_peer(peer, n, quick, size, size, runs, folder, log)
-                ref, _ = refs[n, size]
-                stride = stride_for(size)
-                for r in recs:
-                    score_peer_record(r, scenes[n], ref, stride)
-                    e = r.get("error")
-                    if e:
-                        log(f"  {peer:7s} {n:6s} {json.dumps(r['settings'])[:60]:60s} "
-                            f"{r['time']['median'] * 1e3:9.1f} ms max {e['max_abs']:.2e} rmse {e['rmse']:.2e} "
-                            f"floor {_sci(r['floor']['max_abs'])} / {_sci(r['floor']['rmse'])}")
-                records += recs
-                peers[peer]["summary"] = info.get("summary", peers[peer]["summary"])
-                tag = f"[{n}]" if len(sizes) == 1 else f"[{n} {size}x{size}]"
-                peers[peer]["notes"] += [f"{tag} {x}" for x in info.get("notes", [])]
-                if info.get("failure"):
-                    peers[peer].setdefault("failures", []).append({"scene": n, "size": size,
-                                                                   "reason": info["failure"]})
-                    peers[peer]["notes"].append(f"{tag} FAILED: {info['failure']}")
+        if peer not in INTERLEAVED_PEERS:
+            for n in peer_scenes:
+                run_peer_scene(peer, n)
 
     drift["after"] = run_on_gpu(lambda: methods.drift_probe(drift_scene, sizes[-1], sizes[-1]))
     drift["ratio"] = drift["after"] / drift["before"]
@@ -261,6 +266,10 @@ def main(argv=None) -> int:
     return 0
 
 
+#: Peers whose runs take seconds: each scene's follow VolRay's of the same scene, so the two sides of a comparison are
+#: measured minutes apart, not a quarter of an hour (the machine is shared: a fixed frame took 38.9 ms before
+#: VolRay's sweep and 27.5 ms after the peers in one run). The Blender peers take minutes a frame and run after.
+INTERLEAVED_PEERS = ("vtk",)
 #: A point whose error is within this factor of the run's arithmetic floor is float32, not convergence.
 ARITHMETIC_FLOOR_FACTOR = 2.0
 #: Fallback floors of the fits where the run has no box scene (max abs error, RMSE).
