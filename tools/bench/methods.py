@@ -64,6 +64,12 @@ def methods_for(scene, quick: bool) -> list:
         et_steps = (1.0, 0.25) if quick else (1.0, 0.5, 0.25)
         for et in (1.0, 0.99, 0.95):
             out.append(Method(f"extinction et={et:g}", "extinction", early_termination=et, steps=et_steps))
+    if scene.name == "sharp":
+        # At the default threshold pre-integration's error stops at early termination's bias (1.96e-3 from step
+        # 1/2 on), so no swept setting meets 1e-3 and --max-error at 1e-3 (which lowers the threshold) has nothing
+        # to be set beside: the same without early termination.
+        out += [Method("preint et=1", "preint", ("preintegrated",), early_termination=1.0),
+                Method("preint+skip et=1", "preint", ("preintegrated", "skipping"), early_termination=1.0)]
     return out
 
 
