@@ -161,8 +161,9 @@ def _add_skipping(item, array, lut, tf_key, data_key, resources):
     """Occupancy of the macro cells under this TF (and, with proxy_start, the faces around visible ones)."""
     from ..core.skipping import build_macro_grid, macro_cell_for, occupancy, occupied_bounds, proxy_faces
 
-    cell = macro_cell_for(array.shape) if MACRO_CELL is None else MACRO_CELL
-    prepared = data_key is not None and cell == macro_cell_for(array.shape)  # the preparation pass built this grid
+    own = macro_cell_for(array.shape)  # the size the preparation pass builds its grid at
+    cell = own if MACRO_CELL is None else MACRO_CELL
+    prepared = data_key is not None and cell == own
     grid = resources.cached("macro_grid", (data_key, cell), lambda: build_macro_grid(array, cell) if not prepared
                             else preparation.prepared(array, data_key, resources).macro_grid)
     item.macro_cell = grid.cell

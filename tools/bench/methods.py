@@ -79,7 +79,7 @@ def _lattice(image, stride):
 
 def run_scene(scene, reference, methods, width, height, runs, warmup, stride, log=print) -> list:
     """Time every method and step on the GPU and measure its error; returns result records."""
-    from volray.addon.render import draw_items, raycast, readback, textures
+    from volray.addon.render import draw_items, raycast, textures
     from volray.addon.render.params import MarchSettings
 
     from .floors import bench_error
@@ -113,20 +113,16 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                 return raycast.render_frame([item], view, proj, width, height, settings, cache=cache)
 
             def ray_cast(method=method, item=item, settings=settings, cache=cache):
-                """Seconds of the draw until the GPU has finished it, nothing read back: the scope of VTK's
-                ``Render()`` plus ``glFinish`` (and of a viewport frame)."""
-                start = time.perf_counter()
                 if method.family == "pow":
-                    target = draw_pow_frame(item, scene.ref_length, view, proj, width, height, settings, cache)
-                else:
-                    target = raycast.render_frame_gpu([item], view, proj, width, height, settings, cache=cache).color
-                readback.wait_for(target)
-                return time.perf_counter() - start
+                    return finished_seconds(lambda: draw_pow_frame(item, scene.ref_length, view, proj, width,
+                                                                   height, settings, cache))
+                return finished_seconds(lambda: raycast.render_frame_gpu([item], view, proj, width, height,
+                                                                         settings, cache=cache).color)
 
             first = frame()  # compiles the variant on first use (timed apart), then warms up
             for _ in range(max(warmup - 1, 0)):
                 frame()
-            ray_cast()
+            ray_cast()  # the GPU-only path's first draw, untimed
             setups.append({"step_voxels": step_voxels, "step": step, "item": item, "frame": frame,
                            "ray_cast": ray_cast, "first": first, "setup_seconds": setup_seconds, "times": [],
                            "cpu": [], "whole": [], "result": first})
@@ -173,24 +169,30 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
     return records
 
 
+def finished_seconds(draw) -> float:
+    """Seconds of ``draw()`` (it returns the colour target it drew into) until the GPU has finished it, nothing read
+    back: the scope of VTK's ``Render()`` plus ``glFinish``, and of a viewport frame."""
+    from volray.addon.render import readback
+
+    start = time.perf_counter()
+    readback.wait_for(draw())
+    return time.perf_counter() - start
+
+
 def drift_probe(scene, width, height, runs: int = 9) -> float:
     """Median seconds of one fixed frame (the scene's fetch-only march at step 1 voxel, drawn until the GPU has
     finished it): timed before VolRay's sweep and again after the peers, its ratio says how much the machine's
     speed drifted between the two sides' measurements (a shared machine)."""
-    from volray.addon.render import draw_items, raycast, readback
+    from volray.addon.render import draw_items, raycast
     from volray.addon.render.params import MarchSettings
 
     view, proj = scene_camera(scene, width, height)
     item = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf, step_world=scene.voxel_size,
                                      voxel_size=scene.voxel_size, mode="fetch_only")
     settings, cache = MarchSettings(scene.voxel_size), raycast.FrameCache()
-    times = []
-    for run in range(runs + 2):
-        start = time.perf_counter()
-        readback.wait_for(raycast.render_frame_gpu([item], view, proj, width, height, settings, cache=cache).color)
-        if run >= 2:
-            times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    times = [finished_seconds(lambda: raycast.render_frame_gpu([item], view, proj, width, height, settings,
+                                                               cache=cache).color) for _ in range(runs + 2)]
+    return float(np.median(times[2:]))  # the first two warm up
 
 
 def _gpu_bytes(item) -> int:

@@ -336,12 +336,13 @@ def preint_vs_plain(records) -> list:
     out = []
     by_key = {(r["scene"], r.get("width") or 0, r["step_voxels"], r["method"]): r["error"] for r in records
               if r["renderer"] == "volray" and r.get("error") and r["method"] in ("extinction", "preint")}
+    floors = {width: arithmetic_floors(records, width)[0] for _, width, _, _ in by_key}
     for scene, width, step, method in sorted(by_key):
         if method != "preint" or (scene, width, step, "extinction") not in by_key:
             continue
         mine, plain = by_key[scene, width, step, "preint"]["max_abs"], by_key[scene, width, step, "extinction"][
             "max_abs"]
-        floor = arithmetic_floors(records, width)[0]
+        floor = floors[width]
         ratio = mine / plain if plain > 0 else (1.0 if mine == 0 else float("inf"))
         out.append({"scene": scene, "width": width, "step_voxels": step, "preint_max_abs": mine,
                     "plain_max_abs": plain, "ratio": round(ratio, 4), "floor_max_abs": floor,
