@@ -9,9 +9,11 @@ estimates from each pair of successive images
 
 the order from two differences (assumed 1, the pessimistic value, until two are known). It takes the largest
 step the fitted law allows for ``safety * target``. Of the methods, the one whose probes predict the least time at
-its step wins (time per sample measured on the probes, in this run: llvmpipe and a GPU rank them differently, and
-where both cost about the same, two runs may choose differently; the choice is recorded). Early termination is set
-to ``1 - target / 10`` (its bias bound).
+its step is proposed (time per sample measured on the probes, in this run: llvmpipe and a GPU rank them
+differently), and ``certify_frame`` times the full frame of every method that met the target before it certifies
+the fastest; where both cost about the same, two runs may choose differently (the choice is recorded). Early
+termination is set to ``1 - target / 50`` (its bias bound: a fiftieth of the target, see
+``EARLY_TERMINATION_SHARE``).
 
 The probes cannot see the pixels between them (the worst pixels sit on silhouettes and edges, measured up to 2.5x
 the probes' maximum), so ``certify_frame`` certifies the frame itself a posteriori: the full image at ``s*`` against
@@ -32,7 +34,10 @@ __all__ = ["QualitySetting", "QualityChoice", "certify_frame", "choose_quality",
            "early_termination_for"]
 
 #: Share of the target left to early termination's bias (the rest goes to the step and to the probes' blind spots).
-EARLY_TERMINATION_SHARE = 0.1
+#: Small, because a tighter threshold costs little: a ray stops where its transmittance falls below the bias bound,
+#: so dividing the bound by k lets it march on for ln(k) more optical depths, usually a few segments into an opaque
+#: surface, while the step error's budget buys steps only as its 1/p-th power (p 1.3 to 2): docs/DECISIONS.md.
+EARLY_TERMINATION_SHARE = 0.02
 #: Observed orders are clipped to this range: below it the images stopped converging (a float32 or storage floor),
 #: above it two differences happened to be near zero.
 ORDER_RANGE = (0.5, 3.0)
@@ -74,6 +79,7 @@ class QualityChoice:
     note: str = ""
     trusted: bool = True  # False: the probes showed a bias no step estimate sees (the methods disagree)
     certify_order: float = None  # the order the frame's certificate uses: the lower of the last two observed
+    alternatives: list = field(default_factory=list)  # the other methods' choices that met the budget on the probes
 
     def describe(self) -> str:
         verdict = "certified" if self.certified else "NOT met"
@@ -97,7 +103,7 @@ def early_termination_for(target: float) -> float:
     """The early-termination opacity whose bias bound (``1 - A``) is the target's share; 1 (off) for tiny targets.
 
     >>> early_termination_for(1e-3)
-    0.9999
+    0.99998
     """
     return round(min(1.0, 1.0 - EARLY_TERMINATION_SHARE * float(target)), 12)
 
@@ -253,6 +259,9 @@ def choose_quality(probe, target: float, *, methods=(False, True), start_step: f
     if candidates:
         best = min(candidates.values(), key=lambda entry: entry[0])
     chosen = best[1] if best is not None else fallback
+    if best is not None:
+        chosen = replace(chosen, alternatives=[c for _t, c in sorted(candidates.values(), key=lambda e: e[0])
+                                               if c is not best[1]])
     disagreement = _methods_disagree(finest_probes, target)
     if disagreement is not None:
         # Both march the same integral and must converge to the same image; one has a bias the step does not
@@ -260,9 +269,9 @@ def choose_quality(probe, target: float, *, methods=(False, True), start_step: f
         note = (f"plain and pre-integrated probes disagree by {disagreement:.3g} at their finest steps (more than "
                 "their error estimates)")
         if False in candidates:
-            chosen = replace(candidates[False][1], note=note + ": plain chosen")
+            chosen = replace(candidates[False][1], note=note + ": plain chosen", alternatives=[])
         else:
-            chosen = replace(chosen, certified=False, trusted=False,
+            chosen = replace(chosen, certified=False, trusted=False, alternatives=[],
                              note=note + "; plain did not converge, so neither can be trusted")
     if filter_note:
         chosen = replace(chosen, note=f"{filter_note}; {chosen.note}" if chosen.note else filter_note)
@@ -296,19 +305,47 @@ def _richardson(difference: float, ratio: float, order: float) -> float:
     return difference / (ratio ** order - 1.0)
 
 
-def _faster_skipping(render, setting: QualitySetting, coarse):
-    """``(setting with the faster skipping, seconds spent)``, from the frame at twice its step: the one drawn
-    (``coarse``) and five more, the two ways alternating, medians of three, after one untimed frame of the other
-    way (a variant's first frame may build its program or tables: llvmpipe compiles a shader on its first draw)."""
-    times = {setting.skipping: [float(getattr(coarse, "seconds", 0.0))], not setting.skipping: []}
+def _alternating_medians(render, settings: list, rounds: int = 3) -> tuple:
+    """``(median seconds per setting, seconds spent)``: each setting drawn once untimed (a variant's first frame may
+    build its program or tables: llvmpipe compiles a shader on its first draw), then all in turn ``rounds`` times,
+    so a machine whose load changes slows them alike."""
+    spent = 0.0
+    times = [[] for _ in settings]
+    for setting in settings:
+        spent += float(getattr(render(setting), "seconds", 0.0))
+    for _ in range(rounds):
+        for k, setting in enumerate(settings):
+            seconds = float(getattr(render(setting), "seconds", 0.0))
+            times[k].append(seconds)
+            spent += seconds
+    return [float(np.median(t)) for t in times], spent
+
+
+def _fastest_method(render, choice: QualityChoice) -> tuple:
+    """``(the fastest of choice and its alternatives, seconds spent)``, from full frames at twice each one's step.
+
+    The probes predict each method's time from a coarser pixel lattice, whose time per sample need not be the full
+    frame's (at 128 x 128 the probes are one 32 x 32 tile: llvmpipe draws it on one thread); the full frames at twice
+    the steps are what the certificate draws anyway, half the cost of the frame each."""
+    options = [choice] + list(choice.alternatives)
+    coarse = [replace(c.setting, step_voxels=2.0 * c.setting.step_voxels) for c in options]
+    medians, spent = _alternating_medians(render, coarse)
+    fastest = options[int(np.argmin(medians))]
+    if fastest is not choice:
+        note = (f"full frames picked {fastest.setting.method} ({min(medians) * 1e3:.3g} ms at twice its step) over "
+                f"the probes' {choice.setting.method} ({medians[0] * 1e3:.3g} ms)")
+        fastest = replace(fastest, note=f"{fastest.note}; {note}" if fastest.note else note,
+                          probes=choice.probes, search_seconds=choice.search_seconds)
+    return replace(fastest, alternatives=[]), spent
+
+
+def _faster_skipping(render, setting: QualitySetting) -> tuple:
+    """``(setting with the faster skipping, seconds spent)``, from the frame at twice its step drawn both ways
+    (``_alternating_medians``); a tie keeps the setting's own."""
     coarse_step = replace(setting, step_voxels=2.0 * setting.step_voxels)
-    spent = float(getattr(render(replace(coarse_step, skipping=not setting.skipping)), "seconds", 0.0))
-    for skipping in (not setting.skipping, setting.skipping) * 2 + (not setting.skipping,):
-        seconds = float(getattr(render(replace(coarse_step, skipping=skipping)), "seconds", 0.0))
-        times[skipping].append(seconds)
-        spent += seconds
-    faster = min(times, key=lambda key: (float(np.median(times[key])), key != setting.skipping))
-    return replace(setting, skipping=faster), spent
+    ways = [coarse_step, replace(coarse_step, skipping=not setting.skipping)]
+    medians, spent = _alternating_medians(render, ways)
+    return replace(setting, skipping=ways[int(np.argmin(medians))].skipping), spent
 
 
 def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step: float = 0.001,
@@ -328,20 +365,28 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step:
     for half the step, up to 2x finer than needed.
     ``choice.estimate`` becomes the full frame's.
 
+    Where the probes found more than one method that meets the target (``choice.alternatives``), the full frames at
+    twice each one's step are timed first (alternating, medians of three, after one untimed frame each), and the
+    fastest is certified: the probes' lattice need not predict the full frame's time per sample.
+
     ``check_skipping``: the frame at ``2 s`` is also drawn with empty-space skipping toggled, three times each way
     (alternating, after a warm-up); the faster (median) is kept. Skipping changes no pixel, but on a dense volume
     it only costs (1.3 to 1.5x on the benchmark's box and ramp at 512 x 512, llvmpipe) and the probes' lattice does
     not predict the full frame's time. Only for a ``render`` that honours ``setting.skipping``.
     """
+    check_seconds = 0.0
+    if choice.alternatives:
+        choice, check_seconds = _fastest_method(render, choice)
     setting, target = choice.setting, choice.target
     bias = 1.0 - setting.early_termination
     order = float(np.clip(choice.order if choice.certify_order is None else choice.certify_order, 1.0, 3.0))
     budget = max(target - bias, 0.0)
     result = render(setting)
     coarse = render(replace(setting, step_voxels=2.0 * setting.step_voxels))
-    ratio, check_seconds = 2.0, float(getattr(coarse, "seconds", 0.0))
+    ratio = 2.0
+    check_seconds += float(getattr(coarse, "seconds", 0.0))
     if check_skipping:
-        setting, seconds = _faster_skipping(render, setting, coarse)
+        setting, seconds = _faster_skipping(render, setting)
         check_seconds += seconds
     fine_checked = False
     for attempt in range(max_retries + 1):

@@ -12,6 +12,7 @@ from render_command import render_command
 from scenes import smooth_random_volume
 
 from volray.addon.batch import args as batch_args
+from volray.addon.core.quality import EARLY_TERMINATION_SHARE
 from volray.addon.core.transfer_function import TransferFunction
 from volray.addon.io import tf_json
 
@@ -76,7 +77,7 @@ def test_the_chosen_march_meets_the_target_against_the_reference(scene, target, 
     assert float(header["volray.max_error_estimate"]) <= target
     assert float(header["volray.step_voxels_used"]) == pytest.approx(float(header["volray.max_error_step_voxels"]),
                                                                       rel=1e-6)
-    assert float(header["volray.early_termination"]) == pytest.approx(1 - 0.1 * target, abs=1e-7)
+    assert float(header["volray.early_termination"]) == pytest.approx(1 - EARLY_TERMINATION_SHARE * target, abs=1e-7)
     assert not any(key.endswith("_seconds") for key in header)
     assert "certified" in result.stderr and f"max error {target:g}" in result.stderr
 

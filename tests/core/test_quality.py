@@ -5,7 +5,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from volray.addon.core.quality import QualitySetting, choose_quality, early_termination_for, probe_size
+from volray.addon.core.quality import (
+    EARLY_TERMINATION_SHARE,
+    QualitySetting,
+    choose_quality,
+    early_termination_for,
+    probe_size,
+)
 
 EXACT = np.linspace(0.0, 1.0, 4 * 8 * 8).reshape(8, 8, 4)
 PATTERN = np.sin(np.arange(EXACT.size)).reshape(EXACT.shape)  # a sign and size per pixel, max |.| about 1
@@ -75,7 +81,7 @@ def test_stats_and_bad_targets():
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="positive"):
             choose_quality(probe, bad)
-    assert early_termination_for(1 / 255) == pytest.approx(1 - 0.1 / 255)
+    assert early_termination_for(1 / 255) == pytest.approx(1 - EARLY_TERMINATION_SHARE / 255)
     assert probe_size(1920, 1080) == (480, 270)
 
 
@@ -272,3 +278,23 @@ def test_the_certificate_keeps_skipping_only_where_it_is_faster(skip_cost):
     assert ("no skipping" in certified.setting.describe()) == (skip_cost > 1.0)
     _result, kept = certify_frame(render, choice)
     assert kept.setting.skipping
+
+
+@pytest.mark.parametrize("full_cost_pre", [2.0, 12.0])
+def test_the_full_frames_not_the_probes_pick_the_method(full_cost_pre):
+    """Both methods meet the target on the probes, where pre-integration looks 4x dearer a step and so cheaper at
+    its 10x coarser step. The full frame's cost per step is what counts (the probes are one small tile: their time
+    per sample need not be the frame's): at 12x plain's it loses, at 2x it still wins. Either way the certified
+    method meets the target."""
+    from volray.addon.core.quality import certify_frame
+
+    probe, _true_error, _calls = law(0.01, 2.0, 1e-4, 2.0, cost_pre=4.0)
+    full, true_error, calls = law(0.01, 2.0, 1e-4, 2.0, cost_pre=full_cost_pre)
+    choice = choose_quality(probe, 1e-3)
+    assert choice.setting.preintegrated and [a.setting.preintegrated for a in choice.alternatives] == [False]
+    _result, certified = certify_frame(full, choice)
+    assert certified.setting.preintegrated == (full_cost_pre < 10.0)
+    assert certified.certified and true_error(certified.setting) <= certified.estimate <= 1e-3
+    assert not certified.alternatives and certified.probes == choice.probes
+    assert ("full frames picked plain" in certified.note) == (full_cost_pre > 10.0)
+    assert {s.preintegrated for s in calls} == {True, False}  # both were timed on full frames
