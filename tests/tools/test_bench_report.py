@@ -117,3 +117,21 @@ def test_slopes_leave_out_the_points_at_the_runs_float32_floor():
     (alone,) = runner.slopes(ramp)
     assert alone["floor_max_abs"] == runner.FIXED_FLOORS[0] and alone["points"] == 4
     assert doctest.testmod(runner).failed == 0
+
+
+def test_headline_interpolates_each_method_along_its_own_front():
+    """On the CT phantom at 512 x 512, VTK's best max error (4.88e-3) lies between plain sampling's steps 1/4 and 1/8,
+    and pre-integration's step 1 lies between them on the front of all methods. A setting of one method is what a
+    run can take: VolRay's time is plain sampling's own interpolation (199 ms), not the mixed front's (211 ms)."""
+    def rec(renderer, method, t, e):
+        return {"renderer": renderer, "scene": "ct", "method": method, "family": method, "width": 512,
+                "time": {"median": t}, "error": {"max_abs": e}}
+
+    records = [rec("volray", "plain", 0.116, 1.14e-2), rec("volray", "plain", 0.220, 4.16e-3),
+               rec("volray", "preint", 0.1926, 6.88e-3), rec("volray", "preint", 0.333, 1.94e-3),
+               rec("vtk", "vtk", 0.593, 4.88e-3)]
+    best = headline({"scenes": {"ct": {}}, "records": records})[0]["speedups"]["peer_best"]
+    w = math.log(4.88e-3 / 1.14e-2) / math.log(4.16e-3 / 1.14e-2)
+    assert best["volray_seconds"] == pytest.approx(0.116 * (0.220 / 0.116) ** w)
+    assert best["volray_seconds"] < 0.2 < time_to_error([(r["time"]["median"], r["error"]["max_abs"])
+                                                          for r in records[:4]], 4.88e-3)

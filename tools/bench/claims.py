@@ -22,10 +22,10 @@ from .report import (
     REAL_SCENES,
     _widths,
     drift_clause,
+    fastest_time_to_error,
     fetch_share_rows,
     peer_points,
     time_to_error,
-    volray_points,
 )
 
 METRICS = (("max_abs", "max error"), ("rmse", "RMSE"))
@@ -79,20 +79,6 @@ def best_validation(results) -> list:
     return [best[k] for k in sorted(best, key=lambda k: (k[0], k[1], k[2], k[3] or 0))]
 
 
-def _fastest_volray(records, scene, width, metric, target, clock):
-    methods = sorted({r["method"] for r in records if r["renderer"] == "volray" and r["scene"] == scene
-                      and r.get("width") == width and r["method"] != "fetch_only"})
-    reached = {}
-    for m in methods:
-        t = time_to_error(volray_points(records, scene, width=width, metric=metric, method=m, clock=clock), target)
-        if t is not None:
-            reached[m] = t
-    if not reached:
-        return None, None
-    m = min(reached, key=reached.get)
-    return reached[m], m
-
-
 def _peer_best(records, scene, peer, width, metric):
     errors = [e for _t, e in peer_points(records, scene, peer, width=width, metric=metric) if _finite(e)]
     return min(errors) if errors else None
@@ -118,7 +104,7 @@ def equal_scope_rows(results) -> list:
                     for clock, _name in CLOCKS:
                         tp = time_to_error(peer_points(records, scene, peer, width=width, metric=metric,
                                                        clock=clock), target)
-                        tv, method = _fastest_volray(records, scene, width, metric, target, clock)
+                        tv, method, _per_method = fastest_time_to_error(records, scene, width, target, metric, clock)
                         row[clock] = {"peer_seconds": tp, "volray_seconds": tv, "volray_method": method,
                                       "speedup": (tp / tv) if (tp and tv) else None}
                     rows.append(row)
@@ -251,7 +237,7 @@ def _targets_sentence(results) -> str:
             continue
         cells = []
         for target, label in zip(ERROR_TARGETS, ("1/255", "1e-3"), strict=True):
-            tv, _m = _fastest_volray(records, scene, width, "max_abs", target, "time")
+            tv = fastest_time_to_error(records, scene, width, target)[0]
             got = [p for p in peers if time_to_error(peer_points(records, scene, p, width=width), target) is not None]
             cells.append(f"{label}: VolRay {_s(tv)}, peers {', '.join(got) if got else 'none'}")
         parts.append(f"{scene} ({'; '.join(cells)})")

@@ -106,22 +106,29 @@ def time_to_error(points, target: float):
     return None
 
 
-def speedups(volray_points, peer_points, targets=ERROR_TARGETS) -> dict:
+def _time_fn(volray):
+    """``target -> seconds or None``: ``volray`` itself where callable, else its ``(time, error)`` points' front."""
+    return volray if callable(volray) else (lambda target: time_to_error(volray, target))
+
+
+def speedups(volray, peer_points, targets=ERROR_TARGETS) -> dict:
     """Per target: VolRay's and the peer's time-to-error and ``peer / volray`` (None where either fails).
+    ``volray``: ``(time, error)`` points of one front, or ``target -> seconds`` (``fastest_time_to_error``).
 
     >>> speedups([(1.0, 1e-4)], [(10.0, 1e-4)], targets=(1e-3,))["0.001"]["speedup"]
     10.0
     """
     out = {}
+    volray_time = _time_fn(volray)
     for target in targets:
-        tv, tp = time_to_error(volray_points, target), time_to_error(peer_points, target)
+        tv, tp = volray_time(target), time_to_error(peer_points, target)
         out[f"{target:.6g}"] = {"target": target, "volray_seconds": tv, "peer_seconds": tp,
                                 "speedup": (tp / tv) if (tv and tp) else None}
-    out["peer_best"] = at_peer_best(volray_points, peer_points)
+    out["peer_best"] = at_peer_best(volray_time, peer_points)
     return out
 
 
-def at_peer_best(volray_points, peer_points) -> dict:
+def at_peer_best(volray, peer_points) -> dict:
     """Equal error at the peer's most accurate setting: its error and time, VolRay's time to match it.
 
     >>> at_peer_best([(1.0, 1e-2), (2.0, 1e-4)], [(30.0, 1e-2), (90.0, 5e-3)])["speedup"] > 40
@@ -131,7 +138,7 @@ def at_peer_best(volray_points, peer_points) -> dict:
     if not finite:
         return {"target": None, "volray_seconds": None, "peer_seconds": None, "speedup": None}
     best = min(finite, key=lambda p: (p[1], p[0]))
-    tv = time_to_error(volray_points, best[1])
+    tv = _time_fn(volray)(best[1])
     return {"target": best[1], "volray_seconds": tv, "peer_seconds": best[0],
             "speedup": (best[0] / tv) if tv else None}
 
@@ -153,6 +160,26 @@ def _jsonable(value):
     if isinstance(value, np.ndarray):
         return _jsonable(value.tolist())
     return value
+
+
+def _restored(value):
+    if isinstance(value, dict):
+        return {k: _restored(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_restored(v) for v in value]
+    return float(value) if value in ("inf", "-inf", "nan") else value
+
+
+def read_json(path: Path) -> dict:
+    """A results.json as ``write_json`` wrote it, its 'inf'/'nan' strings floats again.
+
+    >>> import tempfile
+    >>> path = Path(tempfile.mkdtemp()) / "r.json"
+    >>> write_json({"a": [float("inf"), 1.0], "b": "x"}, path)
+    >>> read_json(path)
+    {'a': [inf, 1.0], 'b': 'x'}
+    """
+    return _restored(json.loads(Path(path).read_text(encoding="utf-8")))
 
 
 def write_json(results: dict, path: Path) -> None:
@@ -200,13 +227,41 @@ def _widths(records, scene) -> list:
     return widths or [None]
 
 
+def volray_methods(records, scene, width) -> list:
+    """VolRay's methods measured on a scene at an image width, fetch-only (no image) left out."""
+    return sorted({r["method"] for r in records if r["renderer"] == "volray" and r["scene"] == scene
+                   and r.get("width") == width and r["method"] != "fetch_only"})
+
+
+def fastest_time_to_error(records, scene, width, target, metric="max_abs", clock="time") -> tuple:
+    """``(seconds, method, {method: seconds or None})``: VolRay's time to reach ``metric <= target``, the fastest of
+    its methods, each interpolated log-log along its own front (the steps of one method); ``(None, None, ...)`` where
+    none reaches it. One front over all methods would interpolate between settings of different methods, a time
+    no setting has: on the CT phantom at 512 x 512 it put 211 ms at VTK's best max error between pre-integration at
+    step 1 and plain sampling at 1/8, where plain sampling's own front gives 199 ms.
+
+    >>> recs = [{"renderer": "volray", "scene": "a", "method": m, "width": 8, "time": {"median": t},
+    ...          "error": {"max_abs": e}} for m, t, e in (("p", 1.0, 1e-1), ("p", 4.0, 1e-3), ("q", 1.5, 1e-2))]
+    >>> fastest_time_to_error(recs, "a", 8, 1e-2)[:2]
+    (1.5, 'q')
+    """
+    per_method = {m: time_to_error(volray_points(records, scene, width=width, metric=metric, method=m, clock=clock),
+                                   target) for m in volray_methods(records, scene, width)}
+    reached = {m: t for m, t in per_method.items() if t is not None}
+    best = min(reached, key=reached.get) if reached else None
+    return (reached[best] if best else None), best, per_method
+
+
 def headline(results: dict) -> list:
-    """Rows of the headline table: per scene, image size and peer, time to 1/255 and 1e-3 and VolRay's speed-up."""
+    """Rows of the headline table: per scene, image size and peer, time to 1/255 and 1e-3 and VolRay's speed-up
+    (VolRay's fastest method at each target: ``fastest_time_to_error``)."""
     rows = []
     records = results["records"]
     for scene in results["scenes"]:
         for width in _widths(records, scene):
-            vp = volray_points(records, scene, width=width)
+            def vp(target, scene=scene, width=width):
+                return fastest_time_to_error(records, scene, width, target)[0]
+
             for peer in sorted({r["renderer"] for r in records
                                 if r["renderer"] != "volray" and r["scene"] == scene and r.get("width") == width}):
                 pp = peer_points(records, scene, peer, width=width)
@@ -237,20 +292,13 @@ def equal_error_rows(results: dict, targets=EQUAL_ERROR_TARGETS) -> list:
     records = results["records"]
     for scene in results["scenes"]:
         for width in _widths(records, scene):
-            vr_methods = sorted({r["method"] for r in records if r["renderer"] == "volray" and r["scene"] == scene
-                                 and r.get("width") == width and r["method"] != "fetch_only"})
             for peer in sorted({r["renderer"] for r in records
                                 if r["renderer"] != "volray" and r["scene"] == scene and r.get("width") == width}):
                 cells = []
                 for metric, target, label in targets:
                     cell = {"metric": metric, "target": target, "label": label}
                     for clock, prefix in (("time", ""), ("cpu_time", "cpu_")):
-                        per_method = {m: time_to_error(volray_points(records, scene, width=width, metric=metric,
-                                                                     method=m, clock=clock), target)
-                                      for m in vr_methods}
-                        reached = {m: t for m, t in per_method.items() if t is not None}
-                        best = min(reached, key=reached.get) if reached else None
-                        tv = reached[best] if best else None
+                        tv, best, per_method = fastest_time_to_error(records, scene, width, target, metric, clock)
                         tp = time_to_error(peer_points(records, scene, peer, width=width, metric=metric,
                                                        clock=clock), target)
                         cell.update({f"volray_{prefix}seconds": tv, f"volray_{prefix}method": best,

@@ -34,6 +34,9 @@ def parse_args(argv):
     p.add_argument("--runs", type=int, default=0, help="timed runs per setting (default 3 quick, 5 full)")
     p.add_argument("--update-readme", action="store_true",
                    help="rewrite README.md's headline table from this run and copy the CT Pareto plot to docs/")
+    p.add_argument("--from-results", default="", metavar="RESULTS_JSON",
+                   help="measure nothing: derive the tables of this results.json again (their code may have changed), "
+                        "write them with report.md and the plots into --out (the file itself when --out is its folder)")
     return p.parse_args(argv)
 
 
@@ -101,6 +104,8 @@ def main(argv=None) -> int:
     runs = args.runs or (3 if quick else 5)
     warmup = 1
     out = Path(args.out).resolve()
+    if args.from_results:
+        return rederive(Path(args.from_results), out, args.update_readme)
     (out / "cache").mkdir(parents=True, exist_ok=True)
     (out / "peers").mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("VOLRAY_BENCH_CACHE", str(out / "cache"))  # real data (tools/bench/real_data.py)
@@ -228,6 +233,17 @@ def main(argv=None) -> int:
     results = {"schema_version": report.SCHEMA_VERSION, "generated": time.strftime("%Y-%m-%dT%H:%M:%S"),
                "machine": machine, "config": config, "scenes": scene_info, "records": records, "peers": peers,
                "max_error": max_error_records}
+    results["wall_seconds"] = time.perf_counter() - wall
+    publish(derive(results), out, args.update_readme, log)
+    log_file.close()
+    return 0
+
+
+def derive(results: dict) -> dict:
+    """The tables computed from a run's records (slopes, headline, equal error, ...), set on ``results``."""
+    from . import report
+
+    records = results["records"]
     results["slopes"] = slopes(records)
     results["preint_vs_plain"] = preint_vs_plain(records)
     results["headline"] = report.headline(results)
@@ -235,13 +251,17 @@ def main(argv=None) -> int:
     results["frame_cost"] = report.frame_cost_rows(results)
     results["fetch_share"] = report.fetch_share_rows(results)
     results["max_error_rows"] = report.max_error_rows(results)
-    results["wall_seconds"] = time.perf_counter() - wall
-    from . import plots
+    return results
+
+
+def publish(results: dict, out: Path, update_readme: bool, log=print) -> None:
+    """results.json, report.md and the plots into ``out``; README.md's generated blocks with ``update_readme``."""
+    from . import plots, report
 
     plot_paths = plots.make_plots(results, out)
     report.write_json(results, out / "results.json")
     report.write_markdown(results, out / "report.md", plot_paths)
-    if args.update_readme:
+    if update_readme:
         report.update_readme(results, ROOT / "README.md", out, ROOT / "docs")
         log(f"volray bench: rewrote the benchmark tables of {ROOT / 'README.md'} that this run measured")
     log(f"volray bench: wrote {out / 'results.json'} and {out / 'report.md'} in {results['wall_seconds']:.0f} s")
@@ -262,7 +282,18 @@ def main(argv=None) -> int:
     for row in results["frame_cost"]:
         log(f"  frame cost {row['scene']} {row['method']} {row['width']}px: step 1 / step 2 = "
             f"{row['time_ratio']:.2f} (samples x{row['samples_ratio']:.2f})")
-    log_file.close()
+
+
+def rederive(path: Path, out: Path, update_readme: bool) -> int:
+    """``--from-results``: the run's records as measured, every table derived again by this tree's code."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from . import report
+
+    results = report.read_json(path)
+    out.mkdir(parents=True, exist_ok=True)
+    publish(derive(results), out, update_readme)
+    print(f"volray bench: derived the tables of {path} again into {out}")
     return 0
 
 
