@@ -38,6 +38,10 @@ __all__ = ["QualitySetting", "QualityChoice", "certify_frame", "choose_quality",
 #: so dividing the bound by k lets it march on for ln(k) more optical depths, usually a few segments into an opaque
 #: surface, while the step error's budget buys steps only as its 1/p-th power (p 1.3 to 2): docs/DECISIONS.md.
 EARLY_TERMINATION_SHARE = 0.02
+#: Methods whose probes predict times within this factor of the fastest's are timed on full frames before the
+#: certificate keeps one (``certify_frame``); a clearer margin is trusted. The probes were 1.7x off on the sharp TF
+#: at 128 x 128 (pre-integration predicted cheaper, plain sampling faster on the frame).
+METHOD_TIME_AMBIGUITY = 2.0
 #: Observed orders are clipped to this range: below it the images stopped converging (a float32 or storage floor),
 #: above it two differences happened to be near zero.
 ORDER_RANGE = (0.5, 3.0)
@@ -260,8 +264,8 @@ def choose_quality(probe, target: float, *, methods=(False, True), start_step: f
         best = min(candidates.values(), key=lambda entry: entry[0])
     chosen = best[1] if best is not None else fallback
     if best is not None:
-        chosen = replace(chosen, alternatives=[c for _t, c in sorted(candidates.values(), key=lambda e: e[0])
-                                               if c is not best[1]])
+        chosen = replace(chosen, alternatives=[c for t, c in sorted(candidates.values(), key=lambda e: e[0])
+                                               if c is not best[1] and t <= METHOD_TIME_AMBIGUITY * best[0]])
     disagreement = _methods_disagree(finest_probes, target)
     if disagreement is not None:
         # Both march the same integral and must converge to the same image; one has a bias the step does not
@@ -365,8 +369,9 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step:
     for half the step, up to 2x finer than needed.
     ``choice.estimate`` becomes the full frame's.
 
-    Where the probes found more than one method that meets the target (``choice.alternatives``), the full frames at
-    twice each one's step are timed first (alternating, medians of three, after one untimed frame each), and the
+    Where the probes found more than one method that meets the target at predicted times within
+    ``METHOD_TIME_AMBIGUITY`` of each other (``choice.alternatives``), the full frames at twice each one's step are
+    timed first (alternating, medians of three, after one untimed frame each), and the
     fastest is certified: the probes' lattice need not predict the full frame's time per sample.
 
     ``check_skipping``: the frame at ``2 s`` is also drawn with empty-space skipping toggled, three times each way

@@ -298,3 +298,17 @@ def test_the_full_frames_not_the_probes_pick_the_method(full_cost_pre):
     assert not certified.alternatives and certified.probes == choice.probes
     assert ("full frames picked plain" in certified.note) == (full_cost_pre > 10.0)
     assert {s.preintegrated for s in calls} == {True, False}  # both were timed on full frames
+
+
+def test_a_clear_margin_on_the_probes_is_trusted_without_timing_full_frames():
+    """Pre-integration 100x more accurate at plain's cost a step: it takes the start step, 2, where plain sampling
+    needs 0.28, 7x cheaper on the probes, past ``METHOD_TIME_AMBIGUITY``; the certificate draws only the chosen
+    method. (At 4x plain's cost a step it is 1.8x cheaper, within it: the test above.)"""
+    from volray.addon.core.quality import METHOD_TIME_AMBIGUITY, certify_frame
+
+    probe, _true_error, _calls = law(0.01, 2.0, 1e-4, 2.0, cost_pre=1.0)
+    choice = choose_quality(probe, 1e-3)
+    assert choice.setting.preintegrated and not choice.alternatives and METHOD_TIME_AMBIGUITY < 7.0
+    full, _true_error, calls = law(0.01, 2.0, 1e-4, 2.0, cost_pre=1.0)
+    _result, certified = certify_frame(full, choice)
+    assert certified.certified and {s.preintegrated for s in calls} == {True}
