@@ -10,8 +10,9 @@ estimates from each pair of successive images
 the order from two differences (assumed 1, the pessimistic value, until two are known). It takes the largest
 step the fitted law allows for ``safety * target``. Of the methods, the one whose probes predict the least time at
 its step is proposed (time per sample measured on the probes, in this run: llvmpipe and a GPU rank them
-differently), and ``certify_frame`` times the full frame of every method that met the target before it certifies
-the fastest; where both cost about the same, two runs may choose differently (the choice is recorded). Early
+differently), and ``certify_frame`` times the full frames of the methods that met the target where the probes
+predict times within ``METHOD_TIME_AMBIGUITY`` of each other, and certifies the fastest; where both cost about the
+same, two runs may choose differently (the choice is recorded). Early
 termination is set to ``1 - target / 50`` (its bias bound: a fiftieth of the target, see
 ``EARLY_TERMINATION_SHARE``).
 
