@@ -35,24 +35,15 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--json", type=Path, default=None, help="write the rows here")
     args = parser.parse_args(argv)
-    sys.path.insert(0, str(ROOT))
-    from tools.volray_dev import load_extension
+    from .standalone import gpu_runner, scene_renderer
 
-    load_extension()
-    sys.path.insert(0, str(ROOT / "tests" / "support"))
-    from gpu_harness import run_on_gpu
-
+    run_on_gpu = gpu_runner()
     from volray.addon.core.quality import QualitySetting
-
-    from .max_error import _renderer
-    from .scenes import make_scene, scene_camera
 
     def job():
         rows = []
         for name, size, step, preintegrated in CASES:
-            scene = make_scene(name, False)
-            view, proj = scene_camera(scene, size, size)
-            render = _renderer(scene, view, proj)
+            _scene, render = scene_renderer(name, size)
             settings = {a: QualitySetting(step, preintegrated, a) for a in thresholds()}
             for setting in settings.values():
                 render(setting, size, size)

@@ -42,24 +42,15 @@ def main(argv=None) -> int:
     parser.add_argument("--step", type=float, default=0.5, help="step in voxels")
     parser.add_argument("--scenes", default="smoke,ct")
     args = parser.parse_args(argv)
-    sys.path.insert(0, str(ROOT))
-    from tools.volray_dev import load_extension
+    from .standalone import gpu_runner, scene_renderer
 
-    load_extension()
-    sys.path.insert(0, str(ROOT / "tests" / "support"))
-    from gpu_harness import run_on_gpu
-
+    run_on_gpu = gpu_runner()
     from volray.addon.core.quality import QualitySetting
-
-    from .max_error import _renderer
-    from .scenes import make_scene, scene_camera
 
     def job():
         rows = []
         for name in args.scenes.split(","):
-            scene = make_scene(name, False)
-            view, proj = scene_camera(scene, args.size, args.size)
-            render = _renderer(scene, view, proj)
+            _scene, render = scene_renderer(name, args.size)
             for skipping in (False, True):
                 frame = render(QualitySetting(args.step, False, 0.998, skipping=skipping), args.size, args.size)
                 samples = np.asarray(frame.samples, np.float64)
