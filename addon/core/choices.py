@@ -103,8 +103,9 @@ LABEL_BOUNDARIES = (
 #: How a max-error render picks its compositing method (plain or pre-integrated).
 MAX_ERROR_METHODS = (
     Choice("fastest", "Fastest Measured",
-           "Plain or pre-integrated, whichever the probes measure faster on this machine (where both cost about "
-           "the same, two runs may choose differently)"),
+           "Plain or pre-integrated, whichever is measured faster on this machine: by the probes, and by full "
+           "frames where the probes are within 2x (where both cost about the same, two runs may choose "
+           "differently)"),
     Choice("plain", "Plain Sampling",
            "Midpoint sampling only: the choice depends on the images alone, so every run and every render worker "
            "draws the same pixels"),
