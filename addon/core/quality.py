@@ -311,37 +311,40 @@ def _richardson(difference: float, ratio: float, order: float) -> float:
 
 
 def _alternating_medians(render, settings: list, rounds: int = 3) -> tuple:
-    """``(median seconds per setting, seconds spent)``: each setting drawn once untimed (a variant's first frame may
-    build its program or tables: llvmpipe compiles a shader on its first draw), then all in turn ``rounds`` times,
-    so a machine whose load changes slows them alike."""
+    """``(median seconds per setting, seconds spent, each setting's last frame)``: each setting drawn once untimed (a
+    variant's first frame may build its program or tables: llvmpipe compiles a shader on its first draw), then all
+    in turn ``rounds`` times, so a machine whose load changes slows them alike."""
     spent = 0.0
     times = [[] for _ in settings]
-    for setting in settings:
-        spent += float(getattr(render(setting), "seconds", 0.0))
+    last = [render(setting) for setting in settings]
+    spent += sum(float(getattr(frame, "seconds", 0.0)) for frame in last)
     for _ in range(rounds):
         for k, setting in enumerate(settings):
-            seconds = float(getattr(render(setting), "seconds", 0.0))
+            last[k] = render(setting)
+            seconds = float(getattr(last[k], "seconds", 0.0))
             times[k].append(seconds)
             spent += seconds
-    return [float(np.median(t)) for t in times], spent
+    return [float(np.median(t)) for t in times], spent, last
 
 
 def _fastest_method(render, choice: QualityChoice) -> tuple:
-    """``(the fastest of choice and its alternatives, seconds spent)``, from full frames at twice each one's step.
+    """``(the fastest of choice and its alternatives, seconds spent, its frame at twice its step)``, from full frames
+    at twice each one's step.
 
     The probes predict each method's time from a coarser pixel lattice, whose time per sample need not be the full
     frame's (at 128 x 128 the probes are one 32 x 32 tile: llvmpipe draws it on one thread); the full frames at twice
     the steps are what the certificate draws anyway, half the cost of the frame each."""
     options = [choice] + list(choice.alternatives)
     coarse = [replace(c.setting, step_voxels=2.0 * c.setting.step_voxels) for c in options]
-    medians, spent = _alternating_medians(render, coarse)
-    fastest = options[int(np.argmin(medians))]
+    medians, spent, frames = _alternating_medians(render, coarse)
+    k = int(np.argmin(medians))
+    fastest = options[k]
     if fastest is not choice:
         note = (f"full frames picked {fastest.setting.method} ({min(medians) * 1e3:.3g} ms at twice its step) over "
                 f"the probes' {choice.setting.method} ({medians[0] * 1e3:.3g} ms)")
         fastest = replace(fastest, note=f"{fastest.note}; {note}" if fastest.note else note,
                           probes=choice.probes, search_seconds=choice.search_seconds)
-    return replace(fastest, alternatives=[]), spent
+    return replace(fastest, alternatives=[]), spent, frames[k]
 
 
 def _faster_skipping(render, setting: QualitySetting) -> tuple:
@@ -349,7 +352,7 @@ def _faster_skipping(render, setting: QualitySetting) -> tuple:
     (``_alternating_medians``); a tie keeps the setting's own."""
     coarse_step = replace(setting, step_voxels=2.0 * setting.step_voxels)
     ways = [coarse_step, replace(coarse_step, skipping=not setting.skipping)]
-    medians, spent = _alternating_medians(render, ways)
+    medians, spent, _frames = _alternating_medians(render, ways)
     return replace(setting, skipping=ways[int(np.argmin(medians))].skipping), spent
 
 
@@ -380,17 +383,18 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step:
     it only costs (1.3 to 1.5x on the benchmark's box and ramp at 512 x 512, llvmpipe) and the probes' lattice does
     not predict the full frame's time. Only for a ``render`` that honours ``setting.skipping``.
     """
-    check_seconds = 0.0
-    if choice.alternatives:
-        choice, check_seconds = _fastest_method(render, choice)
+    check_seconds, coarse = 0.0, None
+    if choice.alternatives:  # the winner's frame at twice its step is the certificate's coarse frame
+        choice, check_seconds, coarse = _fastest_method(render, choice)
     setting, target = choice.setting, choice.target
     bias = 1.0 - setting.early_termination
     order = float(np.clip(choice.order if choice.certify_order is None else choice.certify_order, 1.0, 3.0))
     budget = max(target - bias, 0.0)
     result = render(setting)
-    coarse = render(replace(setting, step_voxels=2.0 * setting.step_voxels))
+    if coarse is None:
+        coarse = render(replace(setting, step_voxels=2.0 * setting.step_voxels))
+        check_seconds += float(getattr(coarse, "seconds", 0.0))
     ratio = 2.0
-    check_seconds += float(getattr(coarse, "seconds", 0.0))
     if check_skipping:
         setting, seconds = _faster_skipping(render, setting)
         check_seconds += seconds

@@ -17,6 +17,7 @@ The functions here are what the numbers in ``out/bench/report.md`` mean, and are
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -259,6 +260,7 @@ def headline(results: dict) -> list:
     records = results["records"]
     for scene in results["scenes"]:
         for width in _widths(records, scene):
+            @functools.lru_cache(maxsize=None)  # the same for every peer of the scene
             def vp(target, scene=scene, width=width):
                 return fastest_time_to_error(records, scene, width, target)[0]
 
