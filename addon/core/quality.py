@@ -310,6 +310,22 @@ def _richardson(difference: float, ratio: float, order: float) -> float:
     return difference / (ratio ** order - 1.0)
 
 
+def _agreed_error(coarse, frame, fine, ratio: float, order: float) -> float:
+    """Where a refinement aims: per pixel and channel, the smaller of the frame's errors as its coarser pair
+    (``|I(r s) - I(s)| / (r^p - 1)``) and its finer pair (``|I(s) - I(s/2)| / (1 - 2^-p)``) estimate them, at the
+    worst one. Where the error follows ``C s^p`` the two agree; where a pixel's error changes sign between steps
+    (a sample crossing a sharp TF peak, a silhouette) the larger is an artefact of that pair, and each pair has its
+    own such pixels: the max of either alone was 1.5x and 1.7x the measured error of the frame (the sharp TF at
+    128 x 128, the MRI), and the step it asked for 0.72x and 0.82x the largest that met the target. Only for
+    aiming: the refined frame is certified by its own pairs."""
+    frame = np.asarray(frame, np.float64)
+    if not frame.size:
+        return 0.0
+    from_coarse = np.abs(np.asarray(coarse, np.float64) - frame) / (ratio ** order - 1.0)
+    from_fine = np.abs(frame - np.asarray(fine, np.float64)) / (1.0 - 2.0 ** -order)
+    return float(np.max(np.minimum(from_coarse, from_fine)))
+
+
 def _alternating_medians(render, settings: list, rounds: int = 3) -> tuple:
     """``(median seconds per setting, seconds spent, each setting's last frame)``: each setting drawn once untimed (a
     variant's first frame may build its program or tables: llvmpipe compiles a shader on its first draw), then all
@@ -364,10 +380,11 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step:
     (half its cost); the Richardson estimate uses the order the probes observed on this frame, the lower of their
     last two (``certify_order``: the pair ``s, 2 s`` usually lies above the probes' finest, where the order may
     still be lower), clipped to [1, 3].
-    Over the target, the frame is first compared with the one at ``s / 2`` (twice its cost), whose difference
+    Over the target, the frame is also compared with the one at ``s / 2`` (twice its cost), whose difference
     measures the frame's own error, ``e(s) = max |I(s) - I(s/2)| / (1 - 2^-p)``, without the coarser frame's
-    erratic worst pixels. Where that is over too, the step shrinks by what the estimate asks for
-    (``0.9 (budget / e)^(1/p)``, between 1/4 and 0.9 of it) and the frame is drawn again. Each estimate compares
+    erratic worst pixels. Where that is over too, the step shrinks by what the two pairs agree on
+    (``0.9 (budget / a)^(1/p)``, between 1/4 and 0.9 of it, ``a`` from ``_agreed_error``) and the frame is drawn
+    again and certified the same way. Each estimate compares
     frames at least 2x apart in step: where the step is at least halved, the previous frame is the coarse one;
     where it shrinks less, a frame at twice the new step is drawn beside it (half its cost) rather than settling
     for half the step, up to 2x finer than needed.
@@ -398,23 +415,22 @@ def certify_frame(render, choice: QualityChoice, max_retries: int = 2, min_step:
     if check_skipping:
         setting, seconds = _faster_skipping(render, setting)
         check_seconds += seconds
-    fine_checked = False
     for attempt in range(max_retries + 1):
         step_error = _richardson(_max_diff(result.color, coarse.color), ratio, order)
-        if step_error <= budget or attempt == max_retries:
-            break
-        if not fine_checked and 0.5 * setting.step_voxels >= min_step:
+        aim = step_error
+        if step_error > budget and 0.5 * setting.step_voxels >= min_step:
             # Over the budget against the coarser frame: measure the frame's own error against the frame at half
             # its step instead, e(s) = max |I(s) - I(s/2)| / (1 - 2^-p). It does not depend on the coarser frame,
             # whose worst pixels may be erratic (a step where a ray's samples fall badly; the smoke at 128 x 128:
-            # 4.0e-3 at step 0.80 but 2.9e-3 at 0.90). Where that is over too, it sets the refinement.
-            fine_checked = True
+            # 4.0e-3 at step 0.80 but 2.9e-3 at 0.90). Where that is over too, the refinement aims by what both
+            # pairs agree on (_agreed_error); the next frame is certified by its own pairs all the same.
             fine = render(replace(setting, step_voxels=0.5 * setting.step_voxels))
             check_seconds += float(getattr(fine, "seconds", 0.0))
             step_error = _max_diff(result.color, fine.color) / (1.0 - 2.0 ** -order)
-            if step_error <= budget:
-                break
-        factor = float(np.clip(0.9 * (budget / step_error) ** (1.0 / order), 0.25, 0.9))
+            aim = _agreed_error(coarse.color, result.color, fine.color, ratio, order)
+        if step_error <= budget or attempt == max_retries:
+            break
+        factor = float(np.clip(0.9 * (budget / aim if aim > 0.0 else math.inf) ** (1.0 / order), 0.25, 0.9))
         if setting.step_voxels * factor < min_step:  # no finer step is taken: the estimate stands, not met
             break
         setting = replace(setting, step_voxels=setting.step_voxels * factor)

@@ -223,6 +223,37 @@ def test_an_erratic_coarser_frame_does_not_refine_a_frame_that_meets_the_target(
     assert plain.certified and min(s.step_voxels for s in calls) == choice.setting.step_voxels
 
 
+def test_a_refinement_aims_by_what_both_pairs_agree_on_not_by_either_pairs_erratic_pixels():
+    """The frame misses the target; its coarser frame (2 s) is erratic at one pixel and its finer frame (s / 2) at
+    another (a sample crossing a sharp TF peak: on the sharp TF at 128 x 128 either pair alone estimated 1.5x the
+    frame's error, and the step it asked for was 0.72x the largest that met the target). Aimed by the smaller of
+    the two pairs' estimates per pixel, the refined step is within 0.8x of the one needed; the refined frame is
+    still certified by its own pairs, and meets the target."""
+    from volray.addon.core.quality import certify_frame
+
+    probe, _true_error, _calls = law(0.01 / 1.5, 2.0, 0.01 / 1.5, 2.0)
+    law_frame, true_error, calls = law(0.01, 2.0, 0.01, 2.0)
+    choice = choose_quality(probe, 1e-3, methods=(False,))
+    chosen = choice.setting.step_voxels
+    assert true_error(choice.setting) > 1e-3
+
+    def full(setting):
+        result = law_frame(setting)
+        s = setting.step_voxels
+        if abs(s - 2 * chosen) < 1e-9 or abs(s - 0.5 * chosen) < 1e-9:
+            erratic = np.zeros(EXACT.shape)
+            erratic[(1, 1, 0) if s > chosen else (6, 2, 1)] = 2e-3
+            result.color = result.color + erratic
+        return result
+
+    _result, certified = certify_frame(full, choice)
+    bias = 1 - choice.setting.early_termination
+    needed = ((1e-3 - bias) / (0.01 * np.abs(PATTERN).max())) ** 0.5
+    assert certified.certified and true_error(certified.setting) <= 1e-3
+    assert certified.setting.step_voxels >= 0.8 * needed
+    assert any(abs(s.step_voxels - 0.5 * chosen) < 1e-12 for s in calls)  # the frame's own pair was drawn
+
+
 def test_the_certificate_is_not_optimistic_where_the_order_still_rises_at_the_probes_finest_steps():
     """Error C s^3 / (s + 0.3): order 2 at coarse steps rising to 3 at fine ones (pre-integration on the CT
     phantom: 1.6 at steps 1 to 1/2, 2.1 at 1/2 to 1/4). The frame's pair s, 2 s lies above the probes' finest
