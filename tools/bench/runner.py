@@ -117,7 +117,9 @@ def main(argv=None) -> int:
         log_file.flush()
 
     def stride_for(size):
-        return 1 if (quick or size <= 256) else 2
+        # Every pixel is judged at every size: the certificate of --max-error looks at every pixel of its frame, so
+        # a sweep judged on a quarter of them would meet a target the certificate (rightly) does not.
+        return 1
 
     wall = time.perf_counter()
     load_start = os.getloadavg()
