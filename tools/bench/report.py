@@ -415,8 +415,8 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
               f"{cfg['warmup']} warm-up run(s); shader compile and table/upload setup are reported apart. "
               f"Errors are against the float64 reference (`addon.core.reference.render_reference`, same trilinear "
               f"reconstruction and baked TF table), linear premultiplied RGBA"
-              + "".join(f", on the pixels [::{k}, ::{k}] at {w}x{w} (a lattice of pixel centres)"
-                        for w, k in strides.items() if k > 1) + ".", ""]
+              + ("".join(f", on the pixels [::{k}, ::{k}] at {w}x{w} (a lattice of pixel centres)"
+                         for w, k in strides.items() if k > 1) or ", on every pixel") + ".", ""]
     if cfg.get("command"):
         lines += [f"Command: `{cfg['command']}`. Load average (1, 5, 15 min) at the start "
                   f"{results['machine'].get('loadavg_start')}, at the end {results['machine'].get('loadavg_end')} "
