@@ -315,9 +315,9 @@ def _agreed_error(coarse, frame, fine, ratio: float, order: float) -> float:
     (``|I(r s) - I(s)| / (r^p - 1)``) and its finer pair (``|I(s) - I(s/2)| / (1 - 2^-p)``) estimate them, at the
     worst one. Where the error follows ``C s^p`` the two agree; where a pixel's error changes sign between steps
     (a sample crossing a sharp TF peak, a silhouette) the larger is an artefact of that pair, and each pair has its
-    own such pixels: the max of either alone was 1.5x and 1.7x the measured error of the frame (the sharp TF at
-    128 x 128, the MRI), and the step it asked for 0.72x and 0.82x the largest that met the target. Only for
-    aiming: the refined frame is certified by its own pairs."""
+    own such pixels: the finer pair's estimate alone was 1.46x and 1.40x the measured error of the frame (the sharp
+    TF and the MRI at 128 x 128, the coarser pair's 1.84x and 1.02x), and the step it asked for 0.72x and 0.82x the
+    largest that met the target. Only for aiming: the refined frame is certified by its own pairs."""
     frame = np.asarray(frame, np.float64)
     if not frame.size:
         return 0.0

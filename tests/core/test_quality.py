@@ -225,8 +225,8 @@ def test_an_erratic_coarser_frame_does_not_refine_a_frame_that_meets_the_target(
 
 def test_a_refinement_aims_by_what_both_pairs_agree_on_not_by_either_pairs_erratic_pixels():
     """The frame misses the target; its coarser frame (2 s) is erratic at one pixel and its finer frame (s / 2) at
-    another (a sample crossing a sharp TF peak: on the sharp TF at 128 x 128 either pair alone estimated 1.5x the
-    frame's error, and the step it asked for was 0.72x the largest that met the target). Aimed by the smaller of
+    another (a sample crossing a sharp TF peak: on the sharp TF at 128 x 128 the finer pair alone estimated 1.46x
+    the frame's error, and the step it asked for was 0.72x the largest that met the target). Aimed by the smaller of
     the two pairs' estimates per pixel, the refined step is within 0.8x of the one needed; the refined frame is
     still certified by its own pairs, and meets the target."""
     from volray.addon.core.quality import certify_frame
