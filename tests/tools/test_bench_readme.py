@@ -83,3 +83,31 @@ def test_update_readme_writes_the_block_and_publishes_the_run(tmp_path):
     assert (tmp_path / "docs" / "bench" / "pareto_box.png").exists()
     assert (tmp_path / "docs" / "bench" / "machine.json").exists()
     assert not (tmp_path / "docs" / "bench" / "stale.png").exists()  # only the plots report.md cites
+
+
+def _paired(method, step, seconds, samples, fetch_seconds, fetch_samples):
+    return _rec("volray", "smoke", seconds, 1e-3, method=method, step_voxels=step, samples=samples,
+                samples_per_second=samples / seconds, settings={"early_termination": 0.99},
+                fetch_pair=None if fetch_seconds is None else {"time": {"median": fetch_seconds},
+                                                               "samples": fetch_samples})
+
+
+def test_throughput_and_skipping_compare_frames_with_the_fetch_only_frames_beside_them():
+    """The machine slowed 2x between the fetch-only sweep and the composite one: against the sweep the share reads
+    half of what it is; against the fetch-only frames drawn beside each frame it is the true 0.5. The skipping
+    speed-up likewise removes the drift between the plain and the skipping sweeps."""
+    results = {"scenes": {"smoke": {}}, "config": {"default_early_termination": 0.99, "width": 8, "sizes": [8]},
+               "records": [_paired("fetch_only", 1.0, 1.0, 100, None, None),  # the sweep's: 100 samples/s
+                           _paired("extinction", 1.0, 4.0, 100, 2.0, 100),  # slowed 2x, as its fetch pair
+                           _paired("extinction+skip", 1.0, 0.5, 25, 0.25, 100)]}  # drawn when 4x faster again
+    rows = {r["method"]: r for r in report.fetch_share_rows(results)}
+    assert rows["extinction"]["fetch_share"] == pytest.approx(0.5)
+    assert rows["extinction"]["fetch_samples_per_second"] == pytest.approx(50.0)
+    assert rows["extinction+skip"]["fetch_share"] == pytest.approx(0.125)
+    # plain 4.0 s over its fetch 2.0 s, skipping 0.5 s over 0.25 s: the same relative time, 1x (not 8x raw)
+    assert claims.skipping_speedup(results, scene="smoke")["extinction"]["time"] == pytest.approx(1.0)
+    # a run without pairs keeps the sweep's fetch-only rate
+    for r in results["records"]:
+        r["fetch_pair"] = None
+    rows = {r["method"]: r for r in report.fetch_share_rows(results)}
+    assert rows["extinction"]["fetch_share"] == pytest.approx(0.25)

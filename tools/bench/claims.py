@@ -128,9 +128,20 @@ def speed_rows(results) -> list:
     return [r for r in fetch_share_rows(results) if r.get("width") == width and r["scene"] not in REAL_SCENES]
 
 
+def _against_fetch(plain: dict, skip: dict) -> tuple:
+    """The two records' times, each over the fetch-only frame timed beside it where both have one (the same frame at
+    the same step: what remains is the machine's drift between the two sweeps, removed), else as measured."""
+    pairs = plain.get("fetch_pair"), skip.get("fetch_pair")
+    if all(p and p["time"]["median"] > 0 for p in pairs):
+        return (plain["time"]["median"] / pairs[0]["time"]["median"],
+                skip["time"]["median"] / pairs[1]["time"]["median"])
+    return plain["time"]["median"], skip["time"]["median"]
+
+
 def skipping_speedup(results, scene=SPARSE_SCENE) -> dict:
     """Median over steps of time and samples without skipping over with, at the largest size (same image: the
-    skipped cells are empty). None where the scene or a variant is missing."""
+    skipped cells are empty; times against the fetch-only frames beside them, ``_against_fetch``). None where the
+    scene or a variant is missing."""
     width = max(results["config"].get("sizes") or [results["config"]["width"]])
     out = {}
     for plain, skip in (("extinction", "extinction+skip"), ("preint", "preint+skip")):
@@ -141,10 +152,11 @@ def skipping_speedup(results, scene=SPARSE_SCENE) -> dict:
                 at.setdefault(r["step_voxels"], {})[r["method"]] = r
         pairs = [v for v in at.values() if plain in v and skip in v]
         if pairs:
-            out[plain] = {"time": float(np.median([p[plain]["time"]["median"] / p[skip]["time"]["median"]
-                                                   for p in pairs])),
+            times = [_against_fetch(p[plain], p[skip]) for p in pairs]
+            out[plain] = {"time": float(np.median([a / b for a, b in times])),
                           "samples": float(np.median([p[plain]["samples"] / p[skip]["samples"] for p in pairs])),
-                          "steps": len(pairs)}
+                          "steps": len(pairs),
+                          "paired": all(p[plain].get("fetch_pair") and p[skip].get("fetch_pair") for p in pairs)}
     return out
 
 
@@ -260,11 +272,14 @@ def _speed_sentence(results) -> str:
         cells = [f"{r['scene']} {r['fetch_share'] * 100:.0f} %" for r in rows if r["method"] == method]
         if cells:
             parts.append(f"{label}: {', '.join(cells)}")
-    text = (f"Throughput against the fetch-only limit (samples/s, median over steps, at {width} x {width}): "
+    paired = "; each frame against a fetch-only frame at its step timed beside it" if all(
+        r.get("paired") for r in rows) else ""
+    text = (f"Throughput against the fetch-only limit (samples/s, median over steps, at {width} x {width}{paired}): "
             + "; ".join(parts) + ".")
     for method, v in skipping_speedup(results).items():
         text += (f" On the sparse {SPARSE_SCENE}, skipping makes {method} {v['time']:.2f}x faster for "
-                 f"{v['samples']:.2f}x fewer samples (median over {v['steps']} steps, the same image).")
+                 f"{v['samples']:.2f}x fewer samples (median over {v['steps']} steps, the same image"
+                 + ("; each time over the fetch-only frame beside it" if v.get("paired") else "") + ").")
     return text
 
 

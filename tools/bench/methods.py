@@ -88,6 +88,26 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
     view, proj = scene_camera(scene, width, height)
     records = []
     LAST_FRAMES.clear()
+    fetch_pairs = {}  # step_voxels -> (ray-cast time of a fetch-only frame at that step, its samples)
+
+    def fetch_pair(step_voxels):
+        # A fetch-only frame at the step, timed right after each timed frame of every other method: the throughput
+        # share compares frames drawn a moment apart, not sweeps minutes apart on a shared machine.
+        if step_voxels not in fetch_pairs:
+            step = step_voxels * scene.voxel_size
+            item = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf, step_world=step,
+                                             voxel_size=scene.voxel_size, mode="fetch_only")
+            settings, cache = MarchSettings(step), raycast.FrameCache()
+            samples = raycast.render_frame([item], view, proj, width, height, settings, cache=cache).total_samples
+
+            def ray_cast(item=item, settings=settings, cache=cache):
+                return finished_seconds(lambda: raycast.render_frame_gpu([item], view, proj, width, height,
+                                                                         settings, cache=cache).color)
+
+            ray_cast()  # the GPU-only path's first draw, untimed
+            fetch_pairs[step_voxels] = (ray_cast, samples)
+        return fetch_pairs[step_voxels]
+
     for method in methods:
         array, tf, storage_info = scene.array, scene.tf, {"dtype": str(scene.array.dtype)}
         if method.storage:
@@ -125,7 +145,8 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
             ray_cast()  # the GPU-only path's first draw, untimed
             setups.append({"step_voxels": step_voxels, "step": step, "item": item, "frame": frame,
                            "ray_cast": ray_cast, "first": first, "setup_seconds": setup_seconds, "times": [],
-                           "cpu": [], "whole": [], "result": first})
+                           "cpu": [], "whole": [], "result": first, "fetch_pair": [],
+                           "pair": None if method.mode == "fetch_only" else fetch_pair(step_voxels)})
         # The timed frames go round the steps (a machine whose load changes slows every step alike). Each run
         # times the ray casting alone (draw to GPU finish), then the whole frame with its read-back.
         for _ in range(runs):
@@ -133,6 +154,8 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                 cpu_start = time.process_time()
                 entry["times"].append(entry["ray_cast"]())
                 entry["cpu"].append(time.process_time() - cpu_start)
+                if entry["pair"] is not None:
+                    entry["fetch_pair"].append(entry["pair"][0]())
                 entry["result"] = result = entry["frame"]()
                 entry["whole"].append(result.seconds)
         for entry in setups:
@@ -153,6 +176,9 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
                 "setup_seconds": entry["setup_seconds"], "samples": samples,
                 "samples_per_second": samples / stats["median"] if stats["median"] > 0 else None,
                 "truncated_rays": result.truncated_rays,
+                # the fetch-only frame at this step, timed beside each of this setting's (report.fetch_share_rows)
+                "fetch_pair": ({"time": timing_stats(entry["fetch_pair"]), "samples": entry["pair"][1]}
+                               if entry["fetch_pair"] else None),
                 "memory": {"gpu_bytes": _gpu_bytes(item), "host_peak_rss_bytes": _peak_rss()},
                 "error": None,
             }

@@ -378,9 +378,18 @@ def frame_cost_rows(results: dict) -> list:
     return rows
 
 
+def _fetch_rate(record: dict, sweep: dict):
+    """Fetch-only samples/s at the record's step: of the fetch-only frames timed beside its own (``fetch_pair``),
+    else of the fetch-only sweep at that step (results from before the pairs), else None."""
+    pair = record.get("fetch_pair")
+    if pair and pair["time"]["median"] > 0:
+        return pair["samples"] / pair["time"]["median"]
+    return sweep.get(record["step_voxels"])
+
+
 def fetch_share_rows(results: dict) -> list:
     """Per scene, image size and shader family: median samples/s over steps, and its share of fetch_only at the
-    same steps."""
+    same steps (``_fetch_rate``: the fetch-only frames drawn beside the record's own where the run has them)."""
     rows = []
     records = [r for r in results["records"] if r["renderer"] == "volray"]
     for scene in results["scenes"]:
@@ -389,18 +398,20 @@ def fetch_share_rows(results: dict) -> list:
             fetch = {r["step_voxels"]: r["samples_per_second"] for r in mine
                      if r["method"] == "fetch_only" and r["samples_per_second"]}
             for method in sorted({r["method"] for r in mine if r["method"] != "fetch_only"}):
-                shares, rates = [], []
+                shares, rates, fetch_rates = [], [], []
                 for r in mine:
-                    if r["method"] == method and r["step_voxels"] in fetch and r["samples_per_second"] \
-                            and r["settings"].get("early_termination") == results["config"][
-                                "default_early_termination"]:
+                    rate = _fetch_rate(r, fetch) if r["method"] == method else None
+                    if rate and r["samples_per_second"] and r["settings"].get("early_termination") == results[
+                            "config"]["default_early_termination"]:
                         rates.append(r["samples_per_second"])
-                        shares.append(r["samples_per_second"] / fetch[r["step_voxels"]])
+                        fetch_rates.append(rate)
+                        shares.append(r["samples_per_second"] / rate)
                 if rates:
                     rows.append({"scene": scene, "width": width, "method": method,
                                  "samples_per_second": float(np.median(rates)),
                                  "fetch_share": float(np.median(shares)),
-                                 "fetch_samples_per_second": float(np.median(list(fetch.values())))})
+                                 "fetch_samples_per_second": float(np.median(fetch_rates)),
+                                 "paired": all(r.get("fetch_pair") for r in mine if r["method"] == method)})
     return rows
 
 
@@ -497,7 +508,10 @@ def write_markdown(results: dict, path: Path, plots: dict) -> None:
     if shares:
         lines += ["## Throughput against the fetch-only limit", "",
                   "Median over steps of samples/s (samples actually taken, FrameResult.samples) and its share of "
-                  "the `fetch_only` mode (one trilinear fetch per step, nothing else) at the same steps.", "",
+                  "the `fetch_only` mode (one trilinear fetch per step, nothing else) at the same steps"
+                  + (": a fetch-only frame at the step is timed right after each timed frame (`fetch_pair` in the "
+                     "records), so both are measured under the same load." if all(r.get("paired") for r in shares)
+                     else "."), "",
                   "| scene | size | method | M samples/s | share of fetch-only |", "| --- | --- | --- | --- | --- |"]
         for r in shares:
             lines.append(f"| {r['scene']} | {r.get('width')} | {r['method']} | {r['samples_per_second'] / 1e6:.1f} | "
