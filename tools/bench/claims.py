@@ -23,6 +23,7 @@ from .report import (
     _widths,
     drift_clause,
     fastest_time_to_error,
+    fetch_pair_seconds,
     fetch_share_rows,
     peer_points,
     time_to_error,
@@ -131,10 +132,9 @@ def speed_rows(results) -> list:
 def _against_fetch(plain: dict, skip: dict) -> tuple:
     """The two records' times, each over the fetch-only frame timed beside it where both have one (the same frame at
     the same step: what remains is the machine's drift between the two sweeps, removed), else as measured."""
-    pairs = plain.get("fetch_pair"), skip.get("fetch_pair")
-    if all(p and p["time"]["median"] > 0 for p in pairs):
-        return (plain["time"]["median"] / pairs[0]["time"]["median"],
-                skip["time"]["median"] / pairs[1]["time"]["median"])
+    pairs = fetch_pair_seconds(plain), fetch_pair_seconds(skip)
+    if all(pairs):
+        return plain["time"]["median"] / pairs[0], skip["time"]["median"] / pairs[1]
     return plain["time"]["median"], skip["time"]["median"]
 
 
@@ -156,7 +156,7 @@ def skipping_speedup(results, scene=SPARSE_SCENE) -> dict:
             out[plain] = {"time": float(np.median([a / b for a, b in times])),
                           "samples": float(np.median([p[plain]["samples"] / p[skip]["samples"] for p in pairs])),
                           "steps": len(pairs),
-                          "paired": all(p[plain].get("fetch_pair") and p[skip].get("fetch_pair") for p in pairs)}
+                          "paired": all(fetch_pair_seconds(p[plain]) and fetch_pair_seconds(p[skip]) for p in pairs)}
     return out
 
 

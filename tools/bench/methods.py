@@ -94,16 +94,8 @@ def run_scene(scene, reference, methods, width, height, runs, warmup, stride, lo
         # A fetch-only frame at the step, timed right after each timed frame of every other method: the throughput
         # share compares frames drawn a moment apart, not sweeps minutes apart on a shared machine.
         if step_voxels not in fetch_pairs:
-            step = step_voxels * scene.voxel_size
-            item = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf, step_world=step,
-                                             voxel_size=scene.voxel_size, mode="fetch_only")
-            settings, cache = MarchSettings(step), raycast.FrameCache()
-            samples = raycast.render_frame([item], view, proj, width, height, settings, cache=cache).total_samples
-
-            def ray_cast(item=item, settings=settings, cache=cache):
-                return finished_seconds(lambda: raycast.render_frame_gpu([item], view, proj, width, height,
-                                                                         settings, cache=cache).color)
-
+            ray_cast, frame = fetch_only_draws(scene, view, proj, width, height, step_voxels)
+            samples = frame().total_samples
             ray_cast()  # the GPU-only path's first draw, untimed
             fetch_pairs[step_voxels] = (ray_cast, samples)
         return fetch_pairs[step_voxels]
@@ -205,19 +197,34 @@ def finished_seconds(draw) -> float:
     return time.perf_counter() - start
 
 
+def fetch_only_draws(scene, view, proj, width, height, step_voxels) -> tuple:
+    """``(ray_cast, frame)`` of the scene's fetch-only march at ``step_voxels``: the seconds until the GPU has finished
+    a draw (``finished_seconds``), and the whole frame with its read-back (``FrameResult``)."""
+    from volray.addon.render import draw_items, raycast
+    from volray.addon.render.params import MarchSettings
+
+    step = step_voxels * scene.voxel_size
+    item = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf, step_world=step,
+                                     voxel_size=scene.voxel_size, mode="fetch_only")
+    settings, cache = MarchSettings(step), raycast.FrameCache()
+
+    def ray_cast():
+        return finished_seconds(lambda: raycast.render_frame_gpu([item], view, proj, width, height, settings,
+                                                                 cache=cache).color)
+
+    def frame():
+        return raycast.render_frame([item], view, proj, width, height, settings, cache=cache)
+
+    return ray_cast, frame
+
+
 def drift_probe(scene, width, height, runs: int = 9) -> float:
     """Median seconds of one fixed frame (the scene's fetch-only march at step 1 voxel, drawn until the GPU has
     finished it): timed before VolRay's sweep and again after the peers, its ratio says how much the machine's
     speed drifted between the two sides' measurements (a shared machine)."""
-    from volray.addon.render import draw_items, raycast
-    from volray.addon.render.params import MarchSettings
-
     view, proj = scene_camera(scene, width, height)
-    item = draw_items.make_draw_item(scene.array, scene.texture_to_world, scene.tf, step_world=scene.voxel_size,
-                                     voxel_size=scene.voxel_size, mode="fetch_only")
-    settings, cache = MarchSettings(scene.voxel_size), raycast.FrameCache()
-    times = [finished_seconds(lambda: raycast.render_frame_gpu([item], view, proj, width, height, settings,
-                                                               cache=cache).color) for _ in range(runs + 2)]
+    ray_cast, _frame = fetch_only_draws(scene, view, proj, width, height, 1.0)
+    times = [ray_cast() for _ in range(runs + 2)]
     return float(np.median(times[2:]))  # the first two warm up
 
 

@@ -378,13 +378,18 @@ def frame_cost_rows(results: dict) -> list:
     return rows
 
 
-def _fetch_rate(record: dict, sweep: dict):
-    """Fetch-only samples/s at the record's step: of the fetch-only frames timed beside its own (``fetch_pair``),
-    else of the fetch-only sweep at that step (results from before the pairs), else None."""
+def fetch_pair_seconds(record: dict):
+    """Median seconds of the fetch-only frames timed beside the record's own (``fetch_pair``), None where the run
+    has none (results from before the pairs)."""
     pair = record.get("fetch_pair")
-    if pair and pair["time"]["median"] > 0:
-        return pair["samples"] / pair["time"]["median"]
-    return sweep.get(record["step_voxels"])
+    return pair["time"]["median"] if pair and pair["time"]["median"] > 0 else None
+
+
+def _fetch_rate(record: dict, sweep: dict):
+    """Fetch-only samples/s at the record's step: of its fetch pair, else of the fetch-only sweep at that step, else
+    None."""
+    seconds = fetch_pair_seconds(record)
+    return record["fetch_pair"]["samples"] / seconds if seconds else sweep.get(record["step_voxels"])
 
 
 def fetch_share_rows(results: dict) -> list:
@@ -398,7 +403,7 @@ def fetch_share_rows(results: dict) -> list:
             fetch = {r["step_voxels"]: r["samples_per_second"] for r in mine
                      if r["method"] == "fetch_only" and r["samples_per_second"]}
             for method in sorted({r["method"] for r in mine if r["method"] != "fetch_only"}):
-                shares, rates, fetch_rates = [], [], []
+                shares, rates, fetch_rates, paired = [], [], [], []
                 for r in mine:
                     rate = _fetch_rate(r, fetch) if r["method"] == method else None
                     if rate and r["samples_per_second"] and r["settings"].get("early_termination") == results[
@@ -406,12 +411,13 @@ def fetch_share_rows(results: dict) -> list:
                         rates.append(r["samples_per_second"])
                         fetch_rates.append(rate)
                         shares.append(r["samples_per_second"] / rate)
+                        paired.append(fetch_pair_seconds(r) is not None)
                 if rates:
                     rows.append({"scene": scene, "width": width, "method": method,
                                  "samples_per_second": float(np.median(rates)),
                                  "fetch_share": float(np.median(shares)),
                                  "fetch_samples_per_second": float(np.median(fetch_rates)),
-                                 "paired": all(r.get("fetch_pair") for r in mine if r["method"] == method)})
+                                 "paired": all(paired)})
     return rows
 
 

@@ -18,6 +18,11 @@ ROOT = Path(__file__).resolve().parents[2]
 REQUIREMENTS = Path(__file__).resolve().parent / "requirements.txt"
 
 
+#: Errors are measured on pixels [::ERROR_STRIDE, ::ERROR_STRIDE]: every pixel at every size. The certificate of
+#: --max-error looks at every pixel of its frame, so a sweep judged on a quarter of them would meet a target the
+#: certificate (rightly) does not (the references and the report still take a lattice).
+ERROR_STRIDE = 1
+
 def parse_args(argv):
     p = argparse.ArgumentParser(prog="volray bench", description="VolRay speed-versus-error benchmark")
     p.add_argument("--quick", action="store_true", help="small images and sweeps, one peer scene (a few minutes)")
@@ -116,11 +121,6 @@ def main(argv=None) -> int:
         log_file.write(msg + "\n")
         log_file.flush()
 
-    def stride_for(size):
-        # Every pixel is judged at every size: the certificate of --max-error looks at every pixel of its frame, so
-        # a sweep judged on a quarter of them would meet a target the certificate (rightly) does not.
-        return 1
-
     wall = time.perf_counter()
     load_start = os.getloadavg()
     ensure_bench_packages(log)
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     refs = {}
     for size in sizes:
         for n, scene in scenes.items():
-            refs[n, size] = reference_image(scene, quick, size, size, stride_for(size), out / "cache", log=log)
+            refs[n, size] = reference_image(scene, quick, size, size, ERROR_STRIDE, out / "cache", log=log)
             info = refs[n, size][1]
             log(f"reference {n} {size}x{size}: {info.get('seconds', 0):.1f} s{' (cached)' if info['cached'] else ''}, "
                 f"max change {info['max_change']:.2e}")
@@ -171,7 +171,7 @@ def main(argv=None) -> int:
             recs, info = run_peer(peer, n, quick, size, size, runs, folder, log)
             ref, _ = refs[n, size]
             for r in recs:
-                score_peer_record(r, scenes[n], ref, stride_for(size))
+                score_peer_record(r, scenes[n], ref, ERROR_STRIDE)
                 e = r.get("error")
                 if e:
                     log(f"  {peer:7s} {n:6s} {json.dumps(r['settings'])[:60]:60s} "
@@ -193,7 +193,7 @@ def main(argv=None) -> int:
                          "reference_vs_closed_form": None}
         for size in sizes:
             ref, _ref_info = refs[n, size]
-            stride = stride_for(size)
+            stride = ERROR_STRIDE
             log(f"VolRay: scene {n} ({scene.title}) at {size}x{size}")
             sweep = run_on_gpu(lambda scene=scene, ref=ref, size=size, stride=stride: methods.run_scene(
                 scene, ref, methods.methods_for(scene, quick), size, size, runs, warmup, stride, log))
@@ -228,7 +228,7 @@ def main(argv=None) -> int:
         f"{drift['after'] * 1e3:.1f} ms after the peers (x{drift['ratio']:.2f})")
     machine["loadavg_start"], machine["loadavg_end"] = list(load_start), list(os.getloadavg())
     config = {"quick": quick, "width": sizes[0], "height": sizes[0], "sizes": sizes, "runs": runs, "warmup": warmup,
-              "error_stride": stride_for(sizes[0]), "error_stride_by_size": {str(s): stride_for(s) for s in sizes},
+              "error_stride": ERROR_STRIDE, "error_stride_by_size": {str(s): ERROR_STRIDE for s in sizes},
               "steps_voxels": list(methods.STEPS), "default_early_termination": methods.DEFAULT_ET,
               "peer_scenes": peer_scenes, "peers": peer_names, "peer_sizes": only,
               "command": "./volray bench " + " ".join(sys.argv[1:] if argv is None else argv)}
