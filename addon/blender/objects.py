@@ -47,13 +47,20 @@ def set_isovalue(obj, value: float) -> None:
 def isovalue_of(obj) -> float:
     """The isovalue to draw: the precise one, unless the float32 property was changed since (in the UI).
 
-    ``np.float32`` of both is compared, so the property's own rounding of the precise value counts as unchanged.
+    The property is compared with what it holds for the precise value (``_as_property``), so its own rounding, and
+    its clamp to float32's range (float64 data beyond it), count as unchanged.
     """
     shown = float(obj.volray.isovalue)
     precise = obj.get(PRECISE_ISOVALUE)
-    if precise is not None and np.float32(precise) == np.float32(shown):
+    if precise is not None and _as_property(precise) == np.float32(shown):
         return float(precise)
     return shown
+
+
+def _as_property(value: float) -> np.float32:
+    """The float32 a FloatProperty holds after ``= value``: rounded, and clamped into float32's finite range."""
+    limit = float(np.finfo(np.float32).max)
+    return np.float32(min(max(float(value), -limit), limit))
 
 
 def apply_settings(obj, source_path: str, options: dict, tf_json: str = "", **settings) -> None:

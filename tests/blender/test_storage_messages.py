@@ -3,6 +3,7 @@ stats (warnings, and ``storage``), with the error in data units where the format
 
 import bpy  # noqa: E402 (the tier conftest fails without it)
 import numpy as np
+import pytest
 import reader_samples as rs
 
 from volray.addon.io import tf_json
@@ -95,3 +96,20 @@ def test_isovalue_keeps_full_precision_beside_the_float32_property(volray, tmp_p
     _render_stats(obj)
     obj.volray.isovalue = 2**30 + 512  # edited in the UI: the property wins
     assert objects.isovalue_of(obj) == float(np.float32(2**30 + 512))
+
+
+@pytest.mark.parametrize("value", [5e299, -5e299])
+def test_an_isovalue_beyond_float32s_range_is_kept_though_the_property_clamps_it(volray, value):
+    """Blender clamps the float32 property to +-3.4e38; float64 data beyond that range still draws its isovalue.
+    The property's own clamp counts as unchanged, as its rounding does; an edit in the UI still wins."""
+    from volray.addon.blender import objects
+
+    obj = bpy.data.objects.new("iso_f64", None)
+    try:
+        objects.set_isovalue(obj, value)
+        assert abs(obj.volray.isovalue) < 3.5e38
+        assert objects.isovalue_of(obj) == value
+        obj.volray.isovalue = 2.0
+        assert objects.isovalue_of(obj) == 2.0
+    finally:
+        bpy.data.objects.remove(obj)
