@@ -44,6 +44,10 @@ class BatchUsageError(Exception):
 # -- argument values -------------------------------------------------------------------------------------------
 
 
+#: The smallest image side Blender renders (``RenderSettings.resolution_x`` / ``_y``).
+MIN_SIDE = 4
+
+
 def parse_size(text: str) -> tuple[int, int]:
     """``'WxH'`` -> ``(width, height)``.
 
@@ -58,6 +62,8 @@ def parse_size(text: str) -> tuple[int, int]:
     if not match or min(int(match.group(1)), int(match.group(2))) < 1:
         raise BatchUsageError(f"--size must be WIDTHxHEIGHT in pixels (like 512x512), got {text!r}")
     width, height = int(match.group(1)), int(match.group(2))
+    if min(width, height) < MIN_SIDE:  # Blender's resolution_x / _y: it would render a larger image than asked
+        raise BatchUsageError(f"--size {width}x{height}: Blender renders at least {MIN_SIDE} pixels on a side")
     if max(width, height) > 16384:
         raise BatchUsageError(f"--size {width}x{height} is larger than 16384 pixels on a side (the GPU limit)")
     return width, height

@@ -32,6 +32,14 @@ def test_size_rejects(text):
         batch_args.parse_size(text)
 
 
+@pytest.mark.parametrize("text", ["7x3", "1x1", "3x50"])
+def test_a_size_below_blenders_smallest_render_is_a_usage_error_not_a_larger_image(text):
+    """Blender renders at least 4 pixels on a side: 7x3 would come out 7x4 from the GPU engine."""
+    with pytest.raises(batch_args.BatchUsageError, match="at least 4 pixels"):
+        batch_args.parse_size(text)
+    assert batch_args.parse_size("4x4") == (4, 4)
+
+
 @pytest.mark.parametrize("text", ["", "a-b", "3-1", "1-2-3", "1:4"])
 def test_frames_reject(text):
     with pytest.raises(batch_args.BatchUsageError, match="--frames"):
