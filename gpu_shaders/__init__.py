@@ -13,6 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..addon.core.choices import EVALUATED_MODES, RENDER_MODES
+from ..addon.core.clipping import CROP_FACE_TOLERANCE
 
 __all__ = ["MODES", "MODE_FEATURES", "CELL_MODES", "CHANNEL_FEATURES", "LABEL_FEATURES", "MIXTURE_FEATURES",
            "shader_key", "fragment_source", "link_fragment", "create_info", "get_shader", "free_shaders",
@@ -138,6 +139,8 @@ def defines(key: tuple, manual_filter: bool = False) -> dict:
     if manual_filter or "exact_filter" in features:
         out["VOLRAY_MANUAL_FILTER"] = "1"
     out.update({"VOLRAY_" + f.upper(): "1" for f in features})
+    if "crop_outside" in features:
+        out["VOLRAY_CROP_FACE_TOLERANCE"] = repr(CROP_FACE_TOLERANCE)
     return out
 
 

@@ -38,12 +38,26 @@ vec2 clip_span(Ray ray, vec2 span)
 }
 
 #ifdef VOLRAY_CROP_OUTSIDE
-/* The span's pieces outside the crop box's chord, as core.clipping.split_interval cuts them: the first ends at
- * the chord's entry, the second starts at its exit; without an overlap the first is the whole span, the second
- * empty. */
+/* Whether a texture-space point lies in the crop box, its faces grown by VOLRAY_CROP_FACE_TOLERANCE of its edges
+ * (core.clipping.CROP_FACE_TOLERANCE). */
+bool in_crop_box(vec3 p_tx)
+{
+  vec3 q = (params.clip_box * vec4(p_tx, 1.0)).xyz;
+  return all(greaterThanEqual(q, vec3(-VOLRAY_CROP_FACE_TOLERANCE))) &&
+         all(lessThanEqual(q, vec3(1.0 + VOLRAY_CROP_FACE_TOLERANCE)));
+}
+
+/* The span's pieces outside the crop box's chord, as core.clipping.crop_gap and split_interval cut them: the first
+ * ends at the chord's entry, the second starts at its exit; without an overlap the first is the whole span, the
+ * second empty. Where the span enters (leaves) inside the box, a box sharing the volume's faces, the chord is taken
+ * to reach the span's end, so rounding leaves no sliver there (MIP and MinIP would draw it as a full pixel). */
 void split_at_crop_gap(Ray ray, vec2 span, out vec2 first, out vec2 second)
 {
   vec2 gap = crop_chord(ray);
+  if (gap.x < gap.y) {
+    gap.x = in_crop_box(ray_point(ray, span.x)) ? min(gap.x, span.x) : gap.x;
+    gap.y = in_crop_box(ray_point(ray, span.y)) ? max(gap.y, span.y) : gap.y;
+  }
   bool cuts = gap.x < gap.y && gap.x < span.y && gap.y > span.x;
   first = vec2(span.x, cuts ? min(span.y, gap.x) : span.y);
   second = vec2(cuts ? max(span.x, gap.y) : span.y, span.y);

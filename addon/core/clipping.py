@@ -21,8 +21,9 @@ import numpy as np
 
 from .camera import safe_reciprocal
 
-__all__ = ["MAX_CLIP_PLANES", "Clipping", "box_chord", "box_from_bounds", "box_from_index", "clip_interval",
-           "plane_from_matrix", "plane_from_point_normal", "split_interval", "texture_cuts"]
+__all__ = ["MAX_CLIP_PLANES", "CROP_FACE_TOLERANCE", "Clipping", "box_chord", "crop_gap", "box_from_bounds",
+           "box_from_index", "clip_interval", "plane_from_matrix", "plane_from_point_normal", "split_interval",
+           "texture_cuts"]
 
 #: Most clip planes per volume (the shader's uniform array ``clip_planes`` has this many entries).
 MAX_CLIP_PLANES = 8
@@ -144,6 +145,38 @@ def box_chord(o_tex, d_tex, texture_to_box):
     inv = safe_reciprocal(np.asarray(d_tex, dtype=np.float64) @ box[:3, :3].T)
     t_a, t_b = (0.0 - o_box) * inv, (1.0 - o_box) * inv
     return np.maximum(np.max(np.minimum(t_a, t_b), axis=-1), 0.0), np.min(np.maximum(t_a, t_b), axis=-1)
+
+
+#: A point this close to a crop box's faces (in the box's own units, its edges 1) counts as inside it where a box
+#: kept outside splits a ray (``crop_gap``): far above float32's rounding of a point on a shared face (1e-7), far
+#: below any box anyone draws on purpose.
+CROP_FACE_TOLERANCE = 1e-5
+
+
+def crop_gap(o_tex, d_tex, t_start, t_end, texture_to_box):
+    """The gap a crop box kept outside takes out of the intervals ``[t_start, t_end]``: the box's chord
+    (``box_chord``), reaching back to ``t_start`` where the ray enters there inside the box (its faces grown by
+    ``CROP_FACE_TOLERANCE``), and on to ``t_end`` where it leaves inside it. A box sharing the volume's faces then
+    keeps no sliver of a few ulps in front of or behind it, which MIP and MinIP would draw as a full pixel.
+
+    >>> box = np.diag([2.0, 1.0, 1.0, 1.0])  # texture x in [0, 1/2] -> the box's [0, 1]
+    >>> o, d = np.array([[0.25, -1.0, 0.5]] * 2), np.array([[0.0, 1.0, 0.0]] * 2)
+    >>> crop_gap(o, d, np.array([1.0 - 1e-6, 0.5]), np.array([2.0, 2.0]), box)  # enters 1e-6 before the box, 0.5
+    (array([0.999999, 1.      ]), array([2., 2.]))
+    """
+    o_tex, d_tex = np.asarray(o_tex, dtype=np.float64), np.asarray(d_tex, dtype=np.float64)
+    t0, t1 = np.asarray(t_start, dtype=np.float64), np.asarray(t_end, dtype=np.float64)
+    g0, g1 = box_chord(o_tex, d_tex, texture_to_box)
+    chord = g0 < g1
+    g0 = np.where(chord & _in_box(o_tex + t0[..., None] * d_tex, texture_to_box), np.minimum(g0, t0), g0)
+    g1 = np.where(chord & _in_box(o_tex + t1[..., None] * d_tex, texture_to_box), np.maximum(g1, t1), g1)
+    return g0, g1
+
+
+def _in_box(points_tex, texture_to_box) -> np.ndarray:
+    box = np.asarray(texture_to_box, dtype=np.float64)
+    q = points_tex @ box[:3, :3].T + box[:3, 3]
+    return np.all((q >= -CROP_FACE_TOLERANCE) & (q <= 1.0 + CROP_FACE_TOLERANCE), axis=-1)
 
 
 def clip_interval(o_tex, d_tex, t_start, t_end, planes, texture_to_box, box_outside=False):

@@ -55,7 +55,7 @@ import numpy as np
 
 from .camera import pixel_rays, ray_box_intersect, safe_reciprocal, world_rays_to_texture
 from .choices import RENDER_MODES, ids
-from .clipping import box_chord, clip_interval, split_interval, texture_cuts
+from .clipping import clip_interval, crop_gap, split_interval, texture_cuts
 from .preintegration import quarter_positions, segment_integral_sampled
 from .segment_optics import composite_front_to_back, segment_opacity
 from .transfer_function import Lut
@@ -305,7 +305,7 @@ def _texture_rays(origins, dirs, texture_to_world, clipping=None, ray_end=None):
         planes, box = texture_cuts(clipping, texture_to_world)
         t_start, t_end, hit = clip_interval(o_tex, d_tex, t_start, t_end, planes, box, clipping.cuts_hole)
         if clipping.cuts_hole:
-            gap = box_chord(o_tex, d_tex, box)
+            gap = crop_gap(o_tex, d_tex, t_start, t_end, box)
     if ray_end is not None:  # opaque geometry where the rays end (the final render's meshes), world distance
         t_end = np.minimum(t_end, ray_end)
         hit = hit & (t_end > t_start)

@@ -7,6 +7,8 @@ and box slabs in their own coordinates, not through ``core.clipping``). Toleranc
 with the reference renderers under the same cuts, with the tolerances of ``test_gpu_modes.py``.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from gpu_harness import run_on_gpu
@@ -361,3 +363,32 @@ def test_other_modes_honour_a_box_kept_outside(outside_scene, mode, evaluation):
     if mode == "iso":  # surfaces hidden by the box's content are found behind it
         hit = ref[..., 3] > 0
         assert np.nanmax(info.scalar[hit] - uncut_info.scalar[hit]) > 0.05
+
+
+@pytest.mark.parametrize("mode", ["mip", "minip", "iso", "composite"])
+def test_a_box_kept_outside_whose_faces_lie_on_the_volumes_leaves_no_slivers(volray, mode):
+    """A crop box sharing the volume's faces (``--crop=-0.5,-0.5,-0.5,7,15.5,15.5 --crop-outside`` on 16^3 voxels)
+    takes all of the rays through that part. Its entry and exit are the volume's own to within rounding; the piece
+    of a few ulps that rounding left in front (or behind) must not draw an extremum of its own (MIP and MinIP show
+    any piece at alpha 1), on the GPU or in the reference."""
+    from volray.addon.core.camera import look_at, perspective_matrix
+    from volray.addon.core.clipping import Clipping, box_from_index
+    from volray.addon.core.reference import render_reference
+
+    n = 16
+    array = np.broadcast_to(np.arange(n, dtype=np.float32), (n, n, n)).copy()  # the value is x
+    t2w = box_transform(size=(1.0, 1.0, 1.0), offset=(0.0, 0.0, 0.0))
+    index_to_world = t2w @ np.array([[1 / n, 0, 0, 0.5 / n], [0, 1 / n, 0, 0.5 / n], [0, 0, 1 / n, 0.5 / n],
+                                     [0, 0, 0, 1]])
+    box = box_from_index((-0.5, -0.5, -0.5), (7.0, n - 0.5, n - 0.5), index_to_world)
+    clipping = Clipping(box=box, box_outside=True)
+    tf = replace(smooth_tf(), domain=(0.0, n - 1.0))
+    view, proj = look_at((0.5, -2.0, 0.5), (0.5, 0.5, 0.5)), perspective_matrix(0.9, W / H, 0.1, 20.0)
+    frame, _ = gpu_volume(array, t2w, tf, view, proj, clipping, mode=mode, step_voxels=0.5, isovalue=3.0)
+    ref, _ = render_reference(array, t2w, tf.bake(voxel_size=1.0 / n).lookup, view, proj, W, H, mode=mode,
+                              isovalue=3.0, clipping=clipping)
+    chord = clipped_chord(view, proj, t2w, crop_to_world=np.array(box), crop_outside=True)
+    gone = (clipped_chord(view, proj, t2w) > 1e-3) & (chord < 1e-9)
+    assert gone.sum() > 100
+    assert np.all(frame.color[gone] == 0.0), int((frame.color[gone][:, 3] > 0).sum())
+    assert np.all(ref[gone] == 0.0), int((ref[gone][:, 3] > 0).sum())
