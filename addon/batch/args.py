@@ -224,7 +224,7 @@ written under a temporary name and renamed, so an interrupted run never leaves a
 Exit status: 0 all frames written; 1 an input could not be read or a frame failed; 2 bad arguments."""
 
 _EPILOG = """examples:
-  volray render samples/phantom_ct.nhdr --tf ct_bone --camera orbit:36 --frames 1-36 --out out/orbit_####.exr
+  volray render out/samples/phantom_ct.nhdr --tf ct_bone --camera orbit:36 --frames 1-36 --out out/orb_####.exr
   volray render sim/smoke_####.vdb --grid density --tf smoke_density --camera iso --png
   volray render head.raw.gz --shape 256,256,113 --dtype u16 --spacing 0.9,0.9,2 --mode mip --window 0:3000
   volray render ct.nhdr --engine reference --size 96x96 --out check.exr      # float64 CPU reference
