@@ -162,7 +162,7 @@ def expose_openvdb():
 def _read_options(args, path: Path) -> dict:
     from ..io import raw
     from ..io.errors import VolumeReadError
-    from ..io.formats import volume_format
+    from ..io.formats import option_fits, volume_format
 
     try:
         kind = volume_format(path)
@@ -189,10 +189,13 @@ def _read_options(args, path: Path) -> dict:
         expose_openvdb()
         if args.grid:
             options["grid"] = args.grid
-    if getattr(args, "series", None):
-        options["series"] = args.series  # read_volume refuses it for anything but DICOM, time_index likewise
-    if getattr(args, "time_index", None):
-        options["time_index"] = args.time_index
+    for flag, name, what in (("--series", "series", "DICOM series"),
+                             ("--time-index", "time_index", "NIfTI and TIFF files with time points")):
+        value = getattr(args, name, None)
+        if value:
+            if not option_fits(path, name):
+                raise BatchUsageError(f"{flag} is for {what}, and {path.name} is not one; leave {flag} out")
+            options[name] = value
     return options
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 import bpy
 
 from ..io import dicom, formats, raw, sequence_frames, vdb
+from ..io import tf_json as tf_json_format
 from ..io.errors import VolumeReadError
 from ..render import preparation
 from . import import_channels, mixture_setup, objects, session
@@ -121,6 +122,8 @@ def read_options_for(read_path, *, raw_options=None, grid=None, nonfinite="zero"
     if kind == "dicom":
         # A folder's default series is chosen now (the largest), so a reload reads it whatever is added later.
         options["series"] = series or (dicom.list_series(read_path)[0].uid if read_path.is_dir() else "")
+    elif series:
+        options["series"] = series  # read_volume refuses it for anything but DICOM
     if int(time_index):
         options["time_index"] = int(time_index)  # read_volume refuses it for formats without time points
     return options, settings
@@ -206,6 +209,21 @@ def _time_points(path: str) -> int:
     return int(first.metadata.get("time_points", 1) or 1)
 
 
+def _check_call(given: str, raw_options, tf_json: str) -> None:
+    """Refuse, before anything is read, arguments no file could make right: no path, raw options that are not a
+    mapping, a TF that does not parse (it would only fail at the first render)."""
+    if not given.strip():
+        raise VolumeReadError("no file given: pass the path of a volume file, or of a DICOM or TIFF folder")
+    if raw_options is not None and not isinstance(raw_options, (dict, raw.RawOptions)):
+        raise VolumeReadError(f"raw_options must be a mapping such as {{'shape': (256, 256, 113), 'dtype': 'uint16'}}"
+                              f" (keys: {', '.join(RAW_KEYS)}), got {raw_options!r}")
+    if tf_json:
+        try:
+            tf_json_format.from_json(tf_json, "tf_json")
+        except ValueError as exc:
+            raise VolumeReadError(f"tf_json: {exc}") from None
+
+
 def import_volume_steps(path, collection=None, *, name=None, raw_options=None, grid=None, nonfinite="zero",
                         memory_budget_bytes=vdb.DEFAULT_MEMORY_BUDGET, downsample=False, sequence=False,
                         frame_offset=0, frame_mode="extend", relative_path=False, tf_json="",
@@ -215,6 +233,7 @@ def import_volume_steps(path, collection=None, *, name=None, raw_options=None, g
     Closing it before the end (Esc in the import operator) makes nothing: every data-block is created after the
     last yield."""
     given = str(path)
+    _check_call(given, raw_options, tf_json)
     abs_path = bpy.path.abspath(given)
     seq = None
     read_path = abs_path

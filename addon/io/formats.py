@@ -23,7 +23,8 @@ from . import dicom, metaimage, nifti, nrrd, raw, tiff, vdb
 from .errors import VolumeReadError
 from .loaded import LoadedVolume
 
-__all__ = ["NONFINITE_FILLS", "SUPPORTED_SUFFIXES", "TIME_FORMATS", "member_is_slice", "read_volume", "sanitize",
+__all__ = ["NONFINITE_FILLS", "SUPPORTED_SUFFIXES", "TIME_FORMATS", "member_is_slice", "OPTION_FORMATS",
+           "option_fits", "read_volume", "sanitize",
            "volume_format"]
 
 SUPPORTED_SUFFIXES = (".raw", ".raw.gz", ".gz", ".nhdr", ".nrrd", ".mhd", ".mha", ".vdb", ".nii", ".nii.gz", ".hdr",
@@ -36,6 +37,8 @@ _FORMATS = {".raw": "raw", ".gz": "raw", ".nhdr": "nrrd", ".nrrd": "nrrd", ".mhd
 _COMPOUND = {".nii.gz": "nifti"}
 #: Formats whose files may hold time points (read option ``time_index``).
 TIME_FORMATS = ("nifti", "tiff")
+#: The formats each format-specific read option is for.
+OPTION_FORMATS = {"series": ("dicom",), "time_index": TIME_FORMATS}
 # Non-finite values are looked for one z-slab at a time, so the masks stay small for any volume.
 _SLAB_VOXELS = 4 * 1024 * 1024
 
@@ -134,6 +137,16 @@ def _slabs(array: np.ndarray):
     return [array[start : start + step] for start in range(0, array.shape[0], step)]
 
 
+def option_fits(path, name: str) -> bool:
+    """Whether the read option ``name`` (``'series'``, ``'time_index'``) means something for the format of ``path``:
+    a series UID is DICOM's, time points are NIfTI's and TIFF's (``OPTION_FORMATS``).
+
+    >>> option_fits("ct.nhdr", "series"), option_fits("cells.ome.tif", "time_index")
+    (False, True)
+    """
+    return volume_format(Path(path)) in OPTION_FORMATS[name]
+
+
 def read_volume(
     path,
     *,
@@ -186,9 +199,9 @@ def read_volume(
     """
     path = Path(path)
     kind = volume_format(path)
-    if series and kind != "dicom":
+    if series and not option_fits(path, "series"):
         raise VolumeReadError(f"{path.name}: only DICOM series have a series UID; leave 'series' out")
-    if time_index and kind not in TIME_FORMATS:
+    if time_index and not option_fits(path, "time_index"):
         raise VolumeReadError(f"{path.name}: only NIfTI and TIFF files have time points; leave 'time_index' out")
     if kind == "raw":
         if raw_options is None:

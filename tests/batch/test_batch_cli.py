@@ -350,6 +350,8 @@ def test_generated_camera_matches_blender_projection(volray, data):
     (["--mode", "volume"], "invalid choice"),
     (["--tf", "no_such_preset"], "neither a file nor a preset"),
     (["--camera", "orbit:4", "--out", "one.exr"], "has no ####"),
+    (["--series", "1.2.3"], "--series is for DICOM"),
+    (["--time-index", "2"], "--time-index is for"),
 ])
 def test_bad_arguments_exit_2(data, extra, message):
     result = cli(data["volume"], *RAW, *extra)

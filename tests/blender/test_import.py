@@ -545,6 +545,27 @@ def test_bad_input_operator_returns_cancelled(volray, tmp_path):
     assert counts() == before
 
 
+def test_python_function_options_that_do_not_fit_the_file_are_refused_before_anything_is_made(volray, tmp_path):
+    """A TF that is not JSON, a DICOM series for a raw file, raw options that are not a mapping, no path at all:
+    each is refused at the call, naming what was wrong, and nothing is made (QA found these accepted or answered
+    with a Python error)."""
+    from volray.addon.blender.importer import import_volume
+    from volray.addon.io.errors import VolumeReadError
+
+    (tmp_path / "v.raw").write_bytes(b"\0" * 64)
+    raw = {"shape": (4, 4, 4), "dtype": "u8"}
+    before = counts()
+    with pytest.raises(VolumeReadError, match="tf_json: .*not valid JSON|tf_json: "):
+        import_volume(tmp_path / "v.raw", raw_options=raw, tf_json="{not json")
+    with pytest.raises(VolumeReadError, match="only DICOM series have a series UID"):
+        import_volume(tmp_path / "v.raw", raw_options=raw, series="1.2.3")
+    with pytest.raises(VolumeReadError, match="raw_options must be a mapping"):
+        import_volume(tmp_path / "v.raw", raw_options="4,4,4")
+    with pytest.raises(VolumeReadError, match="no file given"):
+        import_volume("")
+    assert counts() == before
+
+
 def test_python_function_bad_input_raises_and_leaves_nothing(volray, tmp_path):
     from volray.addon.blender.importer import import_volume
     from volray.addon.io.errors import VolumeReadError
