@@ -158,20 +158,25 @@ def downsample_factor(shape_zyx, bytes_per_voxel: int, max_texture_size: int, bu
 
 
 def downsample_mean(array: np.ndarray, factor: int) -> np.ndarray:
-    """Block mean over ``factor^3`` blocks (partial blocks at the far edges averaged as they are).
+    """Block mean over ``factor^3`` blocks (partial blocks at the far edges averaged as they are), summed in float64
+    (float32 sums overflow near 3.4e38) and kept in float64 where float32 cannot hold the means (float64 data,
+    integers over 16 bits: 1e300, 2^30 + k), else float32, as the data is stored at the precision it has.
 
     >>> downsample_mean(np.arange(8, dtype=np.float32).reshape(2, 2, 2), 2).tolist()
     [[[3.5]]]
+    >>> downsample_mean(np.full((2, 2, 2), 1e300), 2).tolist(), downsample_mean(np.full((2, 1, 1), 3e38, np.float32), 2)
+    ([[[1e+300]]], array([[[3.e+38]]], dtype=float32))
     """
     if factor == 1:
         return array
-    out = array.astype(np.float32, copy=False)
+    wide = array.dtype.itemsize > (2 if array.dtype.kind in "iub" else 4)
+    out = array
     for axis in range(3):
         n = out.shape[axis]
         starts = np.arange(0, n, factor)
-        sums = np.add.reduceat(out, starts, axis=axis)
+        sums = np.add.reduceat(out, starts, axis=axis, dtype=np.float64)  # no float64 copy of the whole array
         counts = np.minimum(starts + factor, n) - starts
         shape = [1, 1, 1]
         shape[axis] = len(counts)
         out = sums / counts.reshape(shape)
-    return out.astype(np.float32)
+    return out if wide else out.astype(np.float32)

@@ -26,7 +26,8 @@ __all__ = ["CACHE_ENV", "cache_folder", "content_signature", "load_level", "stor
 CACHE_ENV = "VOLRAY_CACHE_DIR"
 _SAMPLES = 64
 _BLOCK = 64 << 10
-_FORMAT = 1
+#: In the signature: 2 since levels keep float64 and integers over 16 bits (format 1 stored them as float32).
+_FORMAT = 2
 
 
 def content_signature(path, options_text: str = "") -> str:
