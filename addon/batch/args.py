@@ -268,6 +268,9 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     data.add_argument("--time-index", metavar="N", type=int, default=None,
                       help="NIfTI / TIFF: render only this time point (0-based) of a 4D file (default: its time "
                            "points are the frames, time point k at frame k + 1)")
+    data.add_argument("--nonfinite", choices=choices.ids(choices.NONFINITE_FILLS), default="zero",
+                      help="NaN and Inf voxels: " + "; ".join(f"{c.id}: {c.description.lower()}"
+                                                             for c in choices.NONFINITE_FILLS) + " (default zero)")
     data.add_argument("--shape", metavar="X,Y,Z", type=lambda s: parse_triple(s, "--shape", int),
                       help="raw files: voxel counts along x, y, z (x fastest in the file)")
     data.add_argument("--dtype", metavar="T",

@@ -237,6 +237,8 @@ def _run(argv: list, prog: str, started: float) -> int:
                    f"{job.width}x{job.height}, {job.mode}, {step_text(job)}, "
                    f"{early_termination_text(job)}, engine {job.engine}, "
                    f"{'half' if job.half else 'float'} EXR -> {job.out}")
+        for note in job.notes:
+            _say(prog, note)
         if not frames:
             _say(prog, "nothing to do")
             summary = CostSummary(skipped=skipped)

@@ -69,6 +69,7 @@ class BatchJob:
     crop_outside: bool = False  # --crop-outside: the crop box keeps its outside
     channels: list = field(default_factory=list)  # a mixture's channels (mixture_job.plan_channels); [] for one
     labels: dict | None = None  # --labels: the table's entries and the boundary (the last channel is the label map)
+    notes: list = field(default_factory=list)  # what reading the first frame did to the data (log only, not hashed)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -78,7 +79,9 @@ class BatchJob:
         return cls(**json.loads(text))
 
     def job_hash(self) -> str:
-        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+        """What the frames depend on: every field but the log's ``notes``."""
+        fields = {k: v for k, v in asdict(self).items() if k != "notes"}
+        return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:16]
 
     def volume_path(self, frame: int) -> str:
         """The file frame ``frame`` shows (sequences hold the first / last file outside their range)."""
@@ -169,6 +172,8 @@ def _read_options(args, path: Path) -> dict:
     except VolumeReadError as exc:
         raise BatchUsageError(str(exc)) from None
     options = {}
+    if getattr(args, "nonfinite", "zero") != "zero":  # the readers' default stays out of the options (and hash)
+        options["nonfinite"] = args.nonfinite
     if kind == "raw":
         given = {k: v for k, v in (("shape", args.shape), ("dtype", args.dtype), ("spacing", args.spacing),
                                    ("header_bytes", args.header_bytes), ("byte_order", args.byte_order))
@@ -314,6 +319,7 @@ def plan_job(args) -> BatchJob:
     """
     from ..io.errors import VolumeReadError
     from ..io.formats import read_volume
+    from ..io.loaded import reading_notes
 
     first, sequence = _find_volume(args.volume)
     options = _read_options(args, first)
@@ -354,6 +360,7 @@ def plan_job(args) -> BatchJob:
     return BatchJob(
         volume=str(first),
         read_options=options, sequence=sequence, tf_json=tf_text, tf_hash=tf_hash, channels=channels, labels=labels,
+        notes=[f"{first.name}: {text}" for _level, text in reading_notes(volume.metadata, "--nonfinite")],
         mode=args.mode, isovalue=float(isovalue), step=float(args.step), width=size[0], height=size[1],
         camera=None if args.camera_from else str(args.camera),
         camera_from=str(Path(args.camera_from).absolute()) if args.camera_from else None,

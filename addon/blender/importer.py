@@ -32,6 +32,7 @@ import bpy
 from ..io import dicom, formats, raw, sequence_frames, vdb
 from ..io import tf_json as tf_json_format
 from ..io.errors import VolumeReadError
+from ..io.loaded import reading_notes
 from ..render import preparation
 from . import import_channels, mixture_setup, objects, session
 
@@ -160,17 +161,7 @@ def _messages(name: str, volume, plan=None) -> list:
     out = []
     if plan is not None and plan.note:
         out.append(("WARNING", f"VolRay: {name}: {plan.note}"))
-    count = int(meta.get("nonfinite_count", 0))
-    if count:
-        fill = meta.get("nonfinite_fill", "zero")
-        what = {"zero": "replaced with 0", "min": "replaced with the smallest finite value",
-                "none": "kept (they may blank whole rays)"}.get(fill, fill)
-        out.append(("WARNING", f"VolRay: {name}: {count} NaN/Inf voxels {what}; set 'NaN/Inf Values' to change"))
-    factor = int(meta.get("downsample", 1) or 1)
-    if factor > 1:
-        out.append(("WARNING", f"VolRay: {name}: downsampled {factor}x per axis to fit the memory budget"))
-    for note in meta.get("notes", ()):
-        out.append(("INFO", f"VolRay: {name}: {note}"))
+    out += [(level, f"VolRay: {name}: {text}") for level, text in reading_notes(meta, "'NaN/Inf Values'")]
     if meta.get("level_set"):
         out.append(("INFO", f"VolRay: {name}: grid {meta.get('grid')!r} is a level set; drawn as its zero "
                             "isosurface (Isosurface mode, values negated so inside is positive)"))

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core import choices
+from ..core.choices import ids
 from . import dicom, metaimage, nifti, nrrd, raw, tiff, vdb
 from .errors import VolumeReadError
 from .loaded import LoadedVolume
@@ -29,7 +31,7 @@ __all__ = ["NONFINITE_FILLS", "SUPPORTED_SUFFIXES", "TIME_FORMATS", "member_is_s
 
 SUPPORTED_SUFFIXES = (".raw", ".raw.gz", ".gz", ".nhdr", ".nrrd", ".mhd", ".mha", ".vdb", ".nii", ".nii.gz", ".hdr",
                       ".dcm", ".tif", ".tiff")
-NONFINITE_FILLS = ("zero", "min", "none")
+NONFINITE_FILLS = ids(choices.NONFINITE_FILLS)  # ("zero", "min", "none")
 _FORMATS = {".raw": "raw", ".gz": "raw", ".nhdr": "nrrd", ".nrrd": "nrrd", ".mhd": "metaimage",
             ".mha": "metaimage", ".vdb": "vdb", ".nii": "nifti", ".hdr": "nifti", ".dcm": "dicom", ".tif": "tiff",
             ".tiff": "tiff"}  # fmt: skip

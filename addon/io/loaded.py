@@ -13,7 +13,7 @@ import numpy as np
 
 from ..core.volume import VolumeData
 
-__all__ = ["LoadedVolume", "channel_notes", "split_channels"]
+__all__ = ["LoadedVolume", "channel_notes", "reading_notes", "split_channels"]
 
 
 @dataclass
@@ -86,3 +86,25 @@ def channel_notes(parts) -> dict:
         return {}
     return {"notes": (f"{len(parts)} channels per voxel; the volume is channel 1, the others are in "
                       "LoadedVolume.channels",)}
+
+
+def reading_notes(metadata: dict, fill_option: str) -> list:
+    """``(level, sentence)`` of what a read did to the data that the user should hear of: NaN/Inf voxels replaced
+    (``fill_option`` names where to choose otherwise), a downsample to fit memory (``'WARNING'``), and the
+    reader's own notes (``'INFO'``).
+
+    >>> reading_notes({"nonfinite_count": 3, "nonfinite_fill": "zero", "notes": ("2 series",)}, "--nonfinite")
+    [('WARNING', '3 NaN/Inf voxels replaced with 0; --nonfinite chooses otherwise'), ('INFO', '2 series')]
+    """
+    out = []
+    count = int(metadata.get("nonfinite_count", 0) or 0)
+    if count:
+        fill = metadata.get("nonfinite_fill", "zero")
+        what = {"zero": "replaced with 0", "min": "replaced with the smallest finite value",
+                "none": "kept (they may blank whole rays)"}.get(fill, fill)
+        out.append(("WARNING", f"{count} NaN/Inf voxels {what}; {fill_option} chooses otherwise"))
+    factor = int(metadata.get("downsample", 1) or 1)
+    if factor > 1:
+        out.append(("WARNING", f"downsampled {factor}x per axis to fit the memory budget"))
+    out.extend(("INFO", str(note)) for note in metadata.get("notes", ()))
+    return out

@@ -479,3 +479,24 @@ def test_scheduler_without_distributed_is_a_usage_error_naming_the_package(comma
     err = capsys.readouterr().err
     assert status == 2 and "usage:" in err
     assert "--scheduler needs Dask's distributed package" in err and "pip install 'dask[distributed]'" in err
+
+
+def test_nan_voxels_are_reported_and_their_fill_chosen_with_nonfinite(tmp_path):
+    """The batch said nothing when it replaced NaN/Inf voxels (the import warns); now the log says how many and
+    what replaced them, and --nonfinite chooses, as the import's 'NaN/Inf Values' does."""
+    from volray.addon.batch.job import plan_job
+
+    values = np.arange(24 * 20 * 16, dtype=np.float32).reshape(16, 20, 24) / 100.0
+    values[3, 4, 5:9] = np.nan
+    values[7, 7, 7] = np.inf
+    volume = tmp_path / "nan.raw"
+    values.tofile(volume)
+    zero = cli(volume, *RAW, "--size", "8x8", "--out", tmp_path / "zero.exr")
+    assert "5 NaN/Inf voxels replaced with 0; --nonfinite chooses otherwise" in zero.stderr
+    low = cli(volume, *RAW, "--size", "8x8", "--nonfinite", "min", "--out", tmp_path / "min.exr")
+    assert "5 NaN/Inf voxels replaced with the smallest finite value" in low.stderr
+    jobs = [plan_job(batch_args.parse_args([str(volume), *RAW, *fill])) for fill in ([], ["--nonfinite", "zero"])]
+    assert jobs[0].notes and jobs[0].job_hash() == jobs[1].job_hash()  # the default fill is the readers' own
+    unchanged = plan_job(batch_args.parse_args([str(volume), *RAW]))
+    unchanged.notes = []
+    assert unchanged.job_hash() == jobs[0].job_hash()  # the log's notes are not what the frames depend on
