@@ -332,9 +332,9 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
     mix = parser.add_argument_group("channels and label maps")
     mix.add_argument("--channels", metavar="LIST",
                      help=f"more channels after VOLUME's own, comma-separated: files of VOLUME's shape, or for a .vdb "
-                          f"VOLUME more grids of it (at most {MAX_CHANNELS} channels in all; a multi-component NRRD / "
-                          "MetaImage VOLUME gives its components by itself); mixed per sample in composite, added "
-                          "in mip / minip")
+                          f"VOLUME more grids of it (at most {MAX_CHANNELS} channels in all; a multi-component NRRD, "
+                          "MetaImage, TIFF or NIfTI VOLUME gives its components by itself); mixed per sample in "
+                          "composite, added in mip / minip")
     mix.add_argument("--labels", metavar="TABLE",
                      help="render the last channel (VOLUME itself without --channels) as a label map coloured by "
                           "this 3D Slicer (.ctbl, .txt) or ITK-SNAP colour table, over the other channels "

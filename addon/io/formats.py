@@ -224,6 +224,10 @@ def read_volume(
     else:
         volume = vdb.read_vdb(path, grid=grid, memory_budget_bytes=memory_budget_bytes, downsample=downsample)
     volume.array, count = sanitize(volume.array, nonfinite)
+    if volume.channels:  # every channel reaches the GPU: each is filled (its own smallest value for 'min')
+        filled = [sanitize(c, nonfinite) for c in volume.channels]
+        volume.channels = tuple(c for c, _n in filled)
+        count += sum(n for _c, n in filled)
     volume.metadata["nonfinite_count"] = count
     volume.metadata["nonfinite_fill"] = str(nonfinite).lower()
     if negate:

@@ -1,11 +1,16 @@
 """TIFF stacks through tifffile: multi-page files, OME-TIFF, ImageJ hyperstacks, and numbered 2D TIFFs.
 
 * What is a stack: a file of several pages (the series tifffile finds, its ``Z`` axis, or ``I`` / ``Q`` for plain
-  multi-page files); a folder of numbered 2D TIFFs (``slice_0001.tif`` ...), or one such slice whose numbered
-  siblings are then its stack (:mod:`addon.io.sequence` finds them).
-* Time and channels: a ``T`` axis is a time series, ``time_index`` picks one (default 0); channels (``C``) and
-  samples (``S``, RGB) are read as the first one, and any other axis at index 0; ``metadata['notes']`` says so.
-  Only the pages needed are read.
+  multi-page files); a folder of numbered 2D TIFFs (``slice_0001.tif`` ..., grey or RGB/RGBA), or one such slice
+  whose numbered siblings are then its stack (:mod:`addon.io.sequence` finds them).
+* Channels: the channel axis ``C`` (ImageJ hyperstacks, OME-TIFF) and the samples axis ``S`` (RGB / RGBA pages,
+  contiguous or planar) are the volume's channels, ``array`` the first and ``LoadedVolume.channels`` the others, in
+  file order; ``metadata['notes']`` says how many. A file with both (an OME image of several RGB or grey + alpha
+  channels) gives ``C x S`` channels, channel-major (``c0 s0, c0 s1, c1 s0, ...``), when that is at most
+  ``core.channels.MAX_CHANNELS`` (4); more channels are refused before any page is read.
+* Time and other axes: a ``T`` axis is a time series, ``time_index`` picks one (default 0) with all its channels;
+  any other axis (``E``, ``R``, ``A``, a second depth axis ...) is read at index 0 and ``metadata['notes']`` says
+  so. Only the pages needed are read.
 * Voxel sizes: OME-XML ``PhysicalSizeX/Y/Z`` with their units (default µm), else ImageJ's ``spacing`` (z) and
   ``unit`` with the X/YResolution tags (pixels per unit), else 1. Object units are the x axis's unit
   (``metadata['unit']``); the other axes are converted to it. A plain TIFF's resolution (print dots per inch)
@@ -13,7 +18,8 @@
 * Placement: ``array[z, y, x]`` with ``y`` the image row (row 0, the top of the image, at y = 0), index axes
   along object x, y, z with no flip, like a raw stack (docs/CONVENTIONS.md, "Patient and microscope space").
 
-Refused with a message: pages of different sizes, a folder holding several numbered sets, no TIFF at all.
+Refused with a message: pages of different sizes, a folder holding several numbered sets, no TIFF at all, more
+than 4 channels.
 """
 
 from __future__ import annotations
@@ -28,14 +34,15 @@ import numpy as np
 
 from .errors import VolumeReadError
 from .libraries import length_in, require, volume_array
-from .loaded import LoadedVolume
+from .loaded import LoadedVolume, channel_notes, split_channels
 from .sequence import find_sequence
 
 __all__ = ["TIFF_SUFFIXES", "is_single_image", "read_tiff", "stack_files", "stack_names"]
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 _DEPTH_AXES = "ZIQ"
-_FIRST_ONLY = {"C": "channel", "S": "sample (colour component)"}
+_CHANNEL_AXES = "CS"  # channels, then the samples (colour components) of each: read as LoadedVolume channels
+_SLICE_AXES = ("YX", "YXS", "SYX")  # one 2D image, grey or colour: a slice of a numbered stack
 
 
 def stack_names(folder) -> list[str]:
@@ -134,12 +141,26 @@ def _spacing(tif) -> tuple[tuple, str, str]:
     return tuple(spacing), unit, source
 
 
+def _check_components(axes: str, shape: tuple, source: str) -> None:
+    """Refuse more channels (``C`` times ``S``) than one volume holds, before anything is read."""
+    from ..core.channels import MAX_CHANNELS
+
+    sizes = dict(zip(axes, shape))
+    channels, samples = sizes.get("C", 1), sizes.get("S", 1)
+    if channels * samples <= MAX_CHANNELS:
+        return
+    both = f"{channels} channels of {samples} samples (colour components) each: " if min(channels, samples) > 1 else ""
+    raise VolumeReadError(f"{source}: {both}{channels * samples} components per voxel; VolRay shows at most "
+                          f"{MAX_CHANNELS} channels of one volume (extract the ones you need)")
+
+
 def _selection(axes: str, shape: tuple, time_index: int, name: str) -> tuple[tuple, int, list]:
-    """Index into the non-image axes: the depth axis whole, time at ``time_index``, every other axis at 0."""
+    """Index into the non-image axes: the depth axis, channels and samples whole, time at ``time_index``, every
+    other axis at 0."""
     depth = next((a for a in _DEPTH_AXES if a in axes and shape[axes.index(a)] > 1), None)
     index, notes, times = [], [], 1
     for axis, size in zip(axes, shape):
-        if axis == depth or axis in "YX":
+        if axis == depth or axis in "YX" or axis in _CHANNEL_AXES:
             index.append(slice(None))
         elif axis == "T":
             times = size
@@ -152,8 +173,7 @@ def _selection(axes: str, shape: tuple, time_index: int, name: str) -> tuple[tup
         else:
             index.append(0)
             if size > 1:
-                what = _FIRST_ONLY.get(axis, f"axis {axis!r}")
-                notes.append(f"{size} values of {what}: showing the first")
+                notes.append(f"{size} values of axis {axis!r}: showing the first")
     return tuple(index), times, notes
 
 
@@ -163,8 +183,10 @@ def _read_file(path: Path, tif, time_index: int):
     series = tif.series[0]
     notes = [f"{len(tif.series)} images in the file: showing the first"] if len(tif.series) > 1 else []
     axes, shape = series.axes, tuple(series.shape)
+    _check_components(axes, shape, str(path))
     page_axes = len(series.keyframe.shape)
     index, times, more = _selection(axes, shape, time_index, path.name)
+    kept = "".join(a for a, i in zip(axes, index) if isinstance(i, slice))
     lead = shape[: len(shape) - page_axes]
     if all(i == slice(None) for i in index[: len(lead)]) or math.prod(lead) != len(series.pages):
         data = series.asarray()[index]  # every page (tifffile's fast contiguous read), or an unusual layout
@@ -172,23 +194,24 @@ def _read_file(path: Path, tif, time_index: int):
         pages = np.arange(len(series.pages)).reshape(lead)[index[: len(lead)]]
         data = tif.asarray(key=[int(p) for p in np.ravel(pages)], series=0)
         data = data.reshape(np.shape(pages) + tuple(shape[len(lead):]))[(Ellipsis, *index[len(lead):])]
-    return (data, *_spacing(tif), times, notes + more)
+    return (data, kept, *_spacing(tif), times, notes + more)
 
 
 def _separate_pages(path: Path, tif):
     """A file written page by page (one series each, as tifffile writes them): its pages, which must match."""
-    shapes = {(s.shape, s.dtype) for s in tif.series}
-    if len(shapes) > 1 or len(tif.series[0].shape) != 2:
+    shapes = {(s.shape, s.dtype, s.axes) for s in tif.series}
+    if len(shapes) > 1 or tif.series[0].axes not in _SLICE_AXES:
         sizes = ", ".join("x".join(map(str, s.shape[::-1])) for s in tif.series[:4])
         raise VolumeReadError(f"{path.name}: pages of different sizes ({sizes}{' ...' if len(tif.series) > 4 else ''})"
                               "; a volume's pages must all have one size")
     stack = np.empty((len(tif.series), *tif.series[0].shape), dtype=tif.series[0].dtype)
     for k, series in enumerate(tif.series):
         stack[k] = series.asarray()
-    return (stack, *_spacing(tif), 1, [])
+    return (stack, "I" + tif.series[0].axes, *_spacing(tif), 1, [])
 
 
 def _read_stack(files: list[Path], tifffile) -> np.ndarray:
+    """The numbered files' images stacked along a new first axis (their own axes, ``YX`` or with ``S``, follow)."""
     first = tifffile.imread(files[0])
     stack = np.empty((len(files), *first.shape), dtype=first.dtype)
     stack[0] = first
@@ -202,13 +225,18 @@ def _read_stack(files: list[Path], tifffile) -> np.ndarray:
     return stack
 
 
+def _is_slice(tif) -> bool:
+    return len(tif.pages) == 1 and tif.pages[0].axes in _SLICE_AXES
+
+
 def _is_single_image(path: Path, tifffile) -> bool:
     with tifffile.TiffFile(path) as tif:
-        return len(tif.pages) == 1 and tif.pages[0].ndim == 2
+        return _is_slice(tif)
 
 
 def is_single_image(path) -> bool:
-    """Whether ``path`` is a TIFF of one 2D page (a slice of a numbered stack); False for anything unreadable."""
+    """Whether ``path`` is a TIFF of one 2D page, grey or colour (a slice of a numbered stack); False for anything
+    unreadable."""
     try:
         return _is_single_image(Path(path), require("tifffile", Path(path).name))
     except Exception:  # not a TIFF tifffile can open: not a slice either
@@ -219,11 +247,27 @@ def _read_any(path: Path, tifffile, time_index: int):
     """A folder or a 2D file with numbered siblings: their stack; any other file: its own pages."""
     files = stack_files(path) if path.is_dir() else [path]
     with tifffile.TiffFile(files[0]) as tif:
-        if not path.is_dir() and len(tif.pages) == 1 and tif.pages[0].ndim == 2:
+        if not path.is_dir() and _is_slice(tif):
             files = stack_files(path)
         if len(files) > 1:
-            return files, _read_stack(files, tifffile), *_spacing(tif), 1, []
+            return files, _read_stack(files, tifffile), "Z" + tif.series[0].axes, *_spacing(tif), 1, []
         return (files, *_read_file(files[0], tif, time_index))
+
+
+def _split(data: np.ndarray, axes: str, source: str, name: str) -> tuple:
+    """The channels of ``data`` (whose axes are ``axes``): ``C`` and ``S`` moved first and flattened, channel-major,
+    each channel ``[z, y, x]`` and C-contiguous."""
+    _check_components(axes, data.shape, source)
+    order = [axes.index(a) for a in _CHANNEL_AXES if a in axes]
+    block = np.transpose(data, order + [k for k in range(data.ndim) if k not in order])
+    block = block.reshape(-1, *block.shape[len(order):])
+    if block.ndim > 4:
+        raise VolumeReadError(f"{name}: images with axes {axes!r} of shape {data.shape}; VolRay reads a stack of 2D "
+                              "images (Z, Y, X) with channels (C) or colour samples (S)")
+    while block.ndim < 4:
+        block = block[:, np.newaxis]
+    block = volume_array(block, name)
+    return split_channels(block, 0, source) if len(block) > 1 else (np.ascontiguousarray(block[0]),)
 
 
 def read_tiff(path, *, time_index: int = 0) -> LoadedVolume:
@@ -239,8 +283,9 @@ def read_tiff(path, *, time_index: int = 0) -> LoadedVolume:
     Returns
     -------
     LoadedVolume
-        ``array[z, y, x]``; ``index_to_object`` ``diag(spacing)``; ``metadata['unit']``, ``['spacing_source']``
-        (``'ome'``, ``'imagej'`` or ``'none'``), ``['time_points']``, ``['files']`` (a stack's slice count).
+        ``array[z, y, x]``; ``channels`` the 2nd .. 4th channel or colour sample; ``index_to_object``
+        ``diag(spacing)``; ``metadata['unit']``, ``['spacing_source']`` (``'ome'``, ``'imagej'`` or ``'none'``),
+        ``['time_points']``, ``['files']`` (a stack's slice count).
 
     >>> import tempfile, pathlib, tifffile
     >>> folder = pathlib.Path(tempfile.mkdtemp())
@@ -249,6 +294,11 @@ def read_tiff(path, *, time_index: int = 0) -> LoadedVolume:
     >>> vol = read_tiff(folder / "v.ome.tif")
     >>> vol.array.shape, vol.spacing.tolist(), vol.metadata["unit"]
     ((2, 3, 4), [0.5, 0.5, 2.0], 'µm')
+    >>> tifffile.imwrite(folder / "c.tif", np.arange(48, dtype=np.uint16).reshape(2, 2, 3, 4), imagej=True,
+    ...                  metadata={"axes": "ZCYX"})
+    >>> vol = read_tiff(folder / "c.tif")  # 2 channels: z 1, channel 1, y 0, x 0 is 24 + 12
+    >>> len(vol.all_channels), vol.array.shape, int(vol.channels[0][1, 0, 0])
+    (2, (2, 3, 4), 36)
     >>> import shutil; shutil.rmtree(folder)
     """
     path = Path(path)
@@ -258,21 +308,17 @@ def read_tiff(path, *, time_index: int = 0) -> LoadedVolume:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)  # tifffile sets array.shape; numpy 2.5 warns
-            files, data, spacing, unit, source, times, notes = _read_any(path, tifffile, int(time_index))
+            files, data, axes, spacing, unit, source, times, notes = _read_any(path, tifffile, int(time_index))
     except VolumeReadError:
         raise
     except Exception as err:  # tifffile's own errors on damaged files, short strips, unknown compression
         raise VolumeReadError(f"{path.name}: not a readable TIFF volume ({type(err).__name__}: {err})") from None
-    data = np.asarray(data)
-    if data.ndim > 3:
-        raise VolumeReadError(f"{path.name}: the pages hold {data.shape[1:]} values each; VolRay reads one grey "
-                              "value per pixel")
-    while data.ndim < 3:
-        data = data[np.newaxis]
+    parts = _split(np.asarray(data), axes, str(files[0] if len(files) == 1 else path), path.name)
+    notes = [*notes, *channel_notes(parts).get("notes", ())]
     matrix = np.diag([*spacing, 1.0])
     metadata = {"format": "tiff", "unit": unit, "spacing_source": source, "time_points": times,
                 "time_index": int(time_index), "files": len(files)}
     if notes:
         metadata["notes"] = tuple(notes)
-    return LoadedVolume(array=np.ascontiguousarray(volume_array(data, path.name)), index_to_object=matrix,
-                        source=str(path), metadata=metadata)
+    return LoadedVolume(array=parts[0], channels=parts[1:], index_to_object=matrix, source=str(path),
+                        metadata=metadata)

@@ -62,3 +62,23 @@ def test_metaimage_interleaved_channels(tmp_path):
     for got, want in zip(vol.all_channels, parts, strict=True):
         np.testing.assert_array_equal(got, want)
     assert vol.array.shape == SHAPE
+
+
+def test_nan_and_inf_are_filled_in_every_channel_not_only_the_first(tmp_path):
+    """read_volume's NaN/Inf fill touched only channel 0: a NaN in another channel reached the GPU."""
+    from volray.addon.io.formats import read_volume
+
+    parts = [np.arange(30, dtype=np.float32).reshape(SHAPE) for _ in range(2)]
+    parts[0][0, 0, 0] = np.nan
+    parts[1][1, 2, 3] = np.inf
+    parts[1][1, 1, 1] = np.nan
+    header = ("NRRD0004\ntype: float\ndimension: 4\nsizes: 2 5 3 2\nkinds: vector domain domain domain\n"
+              "endian: little\nencoding: raw\ndata file: d.raw\n")
+    path = _write(tmp_path, "c.nhdr", header, np.stack(parts, axis=-1).astype("<f4").tobytes())
+    for fill, value in (("zero", 0.0), ("min", 0.0)):
+        vol = read_volume(path, nonfinite=fill)
+        assert vol.metadata["nonfinite_count"] == 3
+        assert all(np.isfinite(c).all() for c in vol.all_channels)
+        assert vol.channels[0][1, 2, 3] == value and vol.channels[0][1, 1, 1] == value
+    kept = read_volume(path, nonfinite="none")
+    assert kept.metadata["nonfinite_count"] == 3 and np.isinf(kept.channels[0][1, 2, 3])

@@ -1,5 +1,6 @@
 """NIfTI-1/2 through nibabel: files written by nibabel.save import to the array and world placement of the
-equivalent NRRD (same RAS+ space, same affine), with scaling, 4D time points and bad files refused cleanly."""
+equivalent NRRD (same RAS+ space, same affine), with scaling, 4D time points, 5D components and RGB24/RGBA32
+voxels as channels, and bad files refused cleanly."""
 
 import doctest
 import gzip
@@ -95,3 +96,68 @@ def test_ct_scaling_keeps_integers(tmp_path):
     vol = read_volume(write_nifti(tmp_path / "ct.nii.gz", array, _affine(), slope=1.0, inter=-1024.0))
     assert vol.array.dtype == np.int16
     np.testing.assert_array_equal(vol.array, array - 1024)
+
+
+def _components(count, t=1, dtype=np.int16):
+    """``[c, t, z, y, x]``: written by ``write_nifti`` as the file's ``[i, j, k, t, c]`` (dim[5] = count)."""
+    return np.stack([np.stack([volume((3, 4, 5), dtype, seed=10 * c + f) + 1000 * c + 100 * f for f in range(t)])
+                     for c in range(count)])
+
+
+def test_5d_components_become_scaled_channels(tmp_path):
+    data = _components(3)
+    path = write_nifti(tmp_path / "vec.nii.gz", data, _affine(), slope=0.5, inter=3.0)
+    assert nibabel.load(path).shape == (5, 4, 3, 1, 3)
+    vol = read_volume(path)
+    assert len(vol.all_channels) == 3 and vol.metadata["time_points"] == 1
+    for c, got in enumerate(vol.all_channels):
+        np.testing.assert_allclose(got, data[c, 0] * 0.5 + 3.0, rtol=0, atol=1e-6)
+        assert got.dtype == np.float32 and got.shape == (3, 4, 5) and got.flags.c_contiguous
+    assert vol.metadata["notes"] == ("3 channels per voxel; the volume is channel 1, the others are in "
+                                     "LoadedVolume.channels",)
+    np.testing.assert_allclose(vol.index_to_object, _affine(), atol=1e-5)
+
+
+def test_5d_integer_components_keep_integers(tmp_path):
+    data = _components(4)
+    vol = read_volume(write_nifti(tmp_path / "vec_ct.nii", data, _affine(), slope=1.0, inter=-1024.0))
+    assert len(vol.all_channels) == 4
+    for c, got in enumerate(vol.all_channels):
+        assert got.dtype == np.int16  # one type for every component
+        np.testing.assert_array_equal(got, data[c, 0] - 1024)
+
+
+def test_5d_time_index_picks_a_time_point_of_every_component(tmp_path):
+    data = _components(2, t=3)
+    path = write_nifti(tmp_path / "vec_t.nii", data, _affine(), slope=0.5, inter=-1024.0)
+    vol = read_volume(path, time_index=2)
+    assert vol.metadata["time_points"] == 3 and len(vol.all_channels) == 2
+    notes = " ".join(vol.metadata["notes"])
+    assert "time point 2 of 3" in notes and "2 channels per voxel" in notes
+    for c, got in enumerate(vol.all_channels):
+        np.testing.assert_allclose(got, data[c, 2] * 0.5 - 1024, rtol=0, atol=1e-6)
+
+
+def test_more_than_four_components_are_refused(tmp_path):
+    path = write_nifti(tmp_path / "v5.nii", _components(5), _affine())
+    with pytest.raises(VolumeReadError, match=r"v5.nii: 5 components per voxel; VolRay shows at most 4 channels"):
+        read_volume(path)
+    image = nibabel.Nifti1Image(np.zeros((5, 4, 3, 1, 2, 2), np.int16), _affine())
+    nibabel.save(image, str(tmp_path / "six.nii"))
+    with pytest.raises(VolumeReadError, match="six.nii: 6D data of shape"):
+        read_volume(tmp_path / "six.nii")
+
+
+@pytest.mark.parametrize("names", ["RGB", "RGBA"])
+def test_rgb24_and_rgba32_voxels_become_channels(tmp_path, names):
+    parts = [volume((3, 4, 5), np.uint8, seed=c) + 60 * c for c in range(len(names))]
+    stored = np.zeros((3, 4, 5), dtype=[(n, "u1") for n in names])
+    for name, part in zip(names, parts):
+        stored[name] = part
+    path = write_nifti(tmp_path / "colour.nii", stored, _affine(), slope=2.0, inter=1.0)  # ignored for RGB
+    assert nibabel.load(path).header["datatype"] == (128 if names == "RGB" else 2304)
+    vol = read_volume(path)
+    assert len(vol.all_channels) == len(names)
+    for got, want in zip(vol.all_channels, parts, strict=True):
+        assert got.dtype == np.uint8 and got.flags.c_contiguous
+        np.testing.assert_array_equal(got, want)
