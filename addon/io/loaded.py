@@ -84,8 +84,8 @@ def channel_notes(parts) -> dict:
     """The ``notes`` metadata of a multi-component read: how many channels, and that ``array`` is the first."""
     if len(parts) < 2:
         return {}
-    return {"notes": (f"{len(parts)} channels per voxel; the volume is channel 1, the others are in "
-                      "LoadedVolume.channels",)}
+    return {"notes": (f"{len(parts)} channels per voxel, each drawn as a channel of its own with its own TF "
+                      "(Channels panel; volray render: one --tf per channel)",)}
 
 
 def reading_notes(metadata: dict, fill_option: str) -> list:

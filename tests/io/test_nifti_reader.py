@@ -12,6 +12,7 @@ from format_samples import rotation, volume, write_equivalent_nrrd, write_nifti
 
 from volray.addon.io import libraries, nifti, read_volume
 from volray.addon.io.errors import VolumeReadError
+from volray.addon.io.loaded import channel_notes
 from volray.addon.io.nrrd import read_nhdr
 
 
@@ -113,8 +114,8 @@ def test_5d_components_become_scaled_channels(tmp_path):
     for c, got in enumerate(vol.all_channels):
         np.testing.assert_allclose(got, data[c, 0] * 0.5 + 3.0, rtol=0, atol=1e-6)
         assert got.dtype == np.float32 and got.shape == (3, 4, 5) and got.flags.c_contiguous
-    assert vol.metadata["notes"] == ("3 channels per voxel; the volume is channel 1, the others are in "
-                                     "LoadedVolume.channels",)
+    assert vol.metadata["notes"] == channel_notes(vol.all_channels)["notes"]
+    assert vol.metadata["notes"][0].startswith("3 channels per voxel")
     np.testing.assert_allclose(vol.index_to_object, _affine(), atol=1e-5)
 
 

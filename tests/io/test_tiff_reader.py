@@ -11,6 +11,7 @@ from format_samples import volume, write_equivalent_nrrd
 
 from volray.addon.io import formats, read_volume, tiff
 from volray.addon.io.errors import VolumeReadError
+from volray.addon.io.loaded import channel_notes
 from volray.addon.io.nrrd import read_nhdr
 
 
@@ -68,8 +69,8 @@ def test_imagej_zcyx_channels_become_channels(tmp_path, count):
     for c, got in enumerate(vol.all_channels):
         np.testing.assert_array_equal(got, data[:, c])
         assert got.dtype == np.uint16 and got.flags.c_contiguous
-    assert vol.metadata["notes"] == (f"{count} channels per voxel; the volume is channel 1, the others are in "
-                                     "LoadedVolume.channels",)
+    assert vol.metadata["notes"] == channel_notes(vol.all_channels)["notes"]
+    assert vol.metadata["notes"][0].startswith(f"{count} channels per voxel")
 
 
 def test_ome_tiff_channel_axis_becomes_channels(tmp_path):
