@@ -11,7 +11,8 @@ import os
 import re
 from pathlib import Path
 
-__all__ = ["atomic_write", "has_frame_number", "output_path", "shard_frames", "stale_temporaries", "temporary_path"]
+__all__ = ["atomic_write", "has_frame_number", "output_folder_problem", "output_path", "shard_frames",
+           "stale_temporaries", "temporary_path"]
 
 
 def shard_frames(frames, index: int, count: int) -> list[int]:
@@ -108,3 +109,28 @@ def atomic_write(path, write) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def output_folder_problem(out) -> str | None:
+    """Why the frames of ``out`` (a path pattern) could not be written, found before any data is read: the folder
+    they go to (or its nearest existing ancestor, where it is still to be made) is a file, or not writable.
+    None where nothing is in the way.
+
+    >>> import tempfile, shutil
+    >>> folder = Path(tempfile.mkdtemp()); _ = (folder / "f").write_text("x")
+    >>> output_folder_problem(folder / "new" / "a_####.exr") is None
+    True
+    >>> output_folder_problem(folder / "f" / "a.exr").endswith("f is a file, not a folder")
+    True
+    >>> shutil.rmtree(folder)
+    """
+    target = Path(out).absolute().parent
+    existing = next((p for p in (target, *target.parents) if p.exists()), None)
+    if existing is None:
+        return None
+    if not existing.is_dir():
+        return f"{existing} is a file, not a folder"
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return f"cannot write into {existing} (permission denied); choose another --out"
+    return None
+

@@ -18,7 +18,7 @@ from ..io import tf_json
 from .args import BatchUsageError
 from .cameras import box_corners
 from .errors import InputError
-from .frames import has_frame_number, output_path
+from .frames import has_frame_number, output_folder_problem, output_path
 from .mixture_job import mixture_hash, plan_channels
 
 __all__ = ["BatchJob", "InputError", "early_termination_text", "expose_openvdb", "frame_error_message", "plan_job",
@@ -321,6 +321,9 @@ def plan_job(args) -> BatchJob:
     from ..io.formats import read_volume
     from ..io.loaded import reading_notes
 
+    problem = output_folder_problem(args.out)
+    if problem:  # before the data is read: a wrong --out should not cost a read of a large volume
+        raise BatchUsageError(f"--out {args.out}: {problem}")
     first, sequence = _find_volume(args.volume)
     options = _read_options(args, first)
     try:

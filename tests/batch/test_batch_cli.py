@@ -352,9 +352,10 @@ def test_generated_camera_matches_blender_projection(volray, data):
     (["--camera", "orbit:4", "--out", "one.exr"], "has no ####"),
     (["--series", "1.2.3"], "--series is for DICOM"),
     (["--time-index", "2"], "--time-index is for"),
+    (["--out", "{volume}/f.exr"], "is a file, not a folder"),
 ])
 def test_bad_arguments_exit_2(data, extra, message):
-    result = cli(data["volume"], *RAW, *extra)
+    result = cli(data["volume"], *RAW, *[a.format(volume=data["volume"]) for a in extra])
     assert result.returncode == 2 and message in result.stderr and "usage:" in result.stderr
 
 
