@@ -263,8 +263,11 @@ def import_volume_steps(path, collection=None, *, name=None, raw_options=None, g
     else:
         obj = objects.create_volume_object(collection, name, stored, options, tf_json, volume=volume, **settings)
     mixture_setup.fill_channels(obj.volray.mixture, specs)
-    return ImportResult(obj, volume, _messages(obj.name, volume, prepared.plan)
-                        + import_channels.channel_messages(obj.name, specs))
+    messages = _messages(obj.name, volume, prepared.plan) + import_channels.channel_messages(obj.name, specs)
+    if relative_path and not bpy.data.filepath:
+        messages.append(("WARNING", f"VolRay: {obj.name}: a relative path needs a saved .blend; the absolute path "
+                                    "is kept (import again after saving to store it relative)"))
+    return ImportResult(obj, volume, messages)
 
 
 def import_volume(path, collection=None, **read_options):

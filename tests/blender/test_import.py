@@ -566,6 +566,17 @@ def test_python_function_options_that_do_not_fit_the_file_are_refused_before_any
     assert counts() == before
 
 
+def test_a_relative_path_asked_for_an_unsaved_blend_is_said_to_be_absolute(volray, tmp_path):
+    from volray.addon.blender.importer import VolumeImportWarning, import_volume
+
+    assert not bpy.data.filepath
+    (tmp_path / "v.raw").write_bytes(b"\0" * 64)
+    with pytest.warns(VolumeImportWarning, match="a relative path needs a saved .blend; the absolute path is kept"):
+        obj = import_volume(tmp_path / "v.raw", raw_options={"shape": (4, 4, 4), "dtype": "u8"}, relative_path=True)
+    assert obj.volray.source_path == str(tmp_path / "v.raw")
+    bpy.data.objects.remove(obj)
+
+
 def test_python_function_bad_input_raises_and_leaves_nothing(volray, tmp_path):
     from volray.addon.blender.importer import import_volume
     from volray.addon.io.errors import VolumeReadError
