@@ -32,6 +32,13 @@ ray is one cubic polynomial in ``t`` (clamp to edge included), so
 midpoint sampling or a pre-integration table, in float64: its difference to the reference is the
 discretisation error alone, its difference to a GPU image the float32 and texture-filtering error.
 
+Both work on the data minus one origin near the values whose digits matter (``_value_origin``: the isovalue in
+iso mode, else the low end of the TF window, else the data's value nearest 0), subtracted from each voxel before
+the trilinear weights, with the TF window, the isovalue and the pre-integration table moved by it: data with a
+large offset (``1e14 + v``) keep the digits of ``v``, which weighted sums of the raw values would round to units of
+the offset's last place (and the fitted cubics amplify that). A plain callable ``classify`` gets data values
+back, rounded once; ``info.scalar`` is in data units.
+
 Output of the non-composite modes (alpha is 1 where the ray hits the box, 0 elsewhere):
 
 * ``mip`` / ``minip``: ``rgb = Chat(v)`` of the largest / smallest value ``v`` along the ray;
@@ -58,7 +65,7 @@ from .choices import RENDER_MODES, ids
 from .clipping import clip_interval, crop_gap, split_interval, texture_cuts
 from .preintegration import quarter_positions, segment_integral_sampled
 from .segment_optics import composite_front_to_back, segment_opacity
-from .transfer_function import Lut
+from .transfer_function import Lut, TransferFunction
 
 __all__ = [
     "KNOWN_MODES",
@@ -200,21 +207,34 @@ def _corners(flat, n, i0, i1):
     return {(cz, cy, cx): flat[z[cz] + y[cy] + x[cx]] for cz in (0, 1) for cy in (0, 1) for cx in (0, 1)}
 
 
-def sample_trilinear(array, tex):
+def sample_trilinear(array, tex, shift=None):
     """Trilinear value at texture coordinates ``tex`` (``[..., 3]``, x y z), like ``GL_LINEAR`` + clamp.
 
     Index position ``p = u n - 0.5`` clamped to ``[0, n - 1]``, the 8 neighbours interpolated
     (CONVENTIONS.md). Float64.
+
+    The voxels are interpolated relative to ``shift``, subtracted from each before the weights: the difference
+    of nearby doubles is exact, so data with a large offset (``1e14 + v``) keep the digits of ``v``, which a
+    weighted sum of the raw values rounds to units of the offset's last place. With a ``shift`` (a number, or
+    one per point) the result is the value minus ``shift``; ``0`` interpolates the raw values. ``None`` (the
+    default) interpolates relative to each point's first corner voxel and adds it back: the value in data
+    units, rounded once.
 
     Examples
     --------
     >>> a = np.arange(2.0)[None, None, :]  # nx = 2: voxel centres at u = 0.25 and 0.75
     >>> sample_trilinear(a, [[0.0, 0.5, 0.5], [0.5, 0.5, 0.5], [0.75, 0.5, 0.5]]).tolist()
     [0.0, 0.5, 1.0]
+    >>> b, tex = a + 1e14, [[0.3, 0.5, 0.5]]  # a tenth of the way; in data units 1e14 + 0.1 rounds to 1e14 + 6/64
+    >>> round(float(sample_trilinear(b, tex, shift=1e14)[0]), 12), float(sample_trilinear(b, tex)[0] - 1e14)
+    (0.1, 0.09375)
     """
     array = np.asarray(array, dtype=np.float64)
     n, _, i0, i1, f = _trilinear_setup(array.shape, np.asarray(tex, dtype=np.float64))
     v = _corners(array.reshape(-1), n, i0, i1)
+    base = v[0, 0, 0] if shift is None else np.asarray(shift, dtype=np.float64)
+    if shift is None or np.any(base != 0.0):
+        v = {c: value - base for c, value in v.items()}
     fx, fy, fz = f[..., 0], f[..., 1], f[..., 2]
 
     def lerp(a, b, w):
@@ -224,7 +244,8 @@ def sample_trilinear(array, tex):
     c01 = lerp(v[0, 1, 0], v[0, 1, 1], fx)
     c10 = lerp(v[1, 0, 0], v[1, 0, 1], fx)
     c11 = lerp(v[1, 1, 0], v[1, 1, 1], fx)
-    return lerp(lerp(c00, c01, fy), lerp(c10, c11, fy), fz)
+    value = lerp(lerp(c00, c01, fy), lerp(c10, c11, fy), fz)
+    return value + base if shift is None else value
 
 
 def sample_trilinear_gradient(array, tex):
@@ -315,14 +336,15 @@ def _texture_rays(origins, dirs, texture_to_world, clipping=None, ray_end=None):
     return rays, hit
 
 
-def _sample_values(array, rays, ray, t):
-    """Trilinear values of rays ``ray`` at distances ``t`` (same leading shape), batched."""
+def _sample_values(array, rays, ray, t, origin):
+    """Trilinear values minus ``origin`` (``_value_origin``) of rays ``ray`` at distances ``t`` (same leading shape),
+    batched."""
     flat_t = t.reshape(len(ray), -1)
     out = np.empty(flat_t.shape)
     rows = max(1, _BATCH_POINTS // max(flat_t.shape[1], 1))
     for r0 in range(0, len(ray), rows):
         sl = slice(r0, r0 + rows)
-        out[sl] = sample_trilinear(array, rays.points(ray[sl], flat_t[sl]))
+        out[sl] = sample_trilinear(array, rays.points(ray[sl], flat_t[sl]), shift=origin)
     return out.reshape(t.shape)
 
 
@@ -331,6 +353,81 @@ def _classify(classify, values):
     rgb = np.broadcast_to(np.asarray(rgb, dtype=np.float64), values.shape + (3,))
     kappa = np.broadcast_to(np.asarray(kappa, dtype=np.float64), values.shape)
     return rgb, kappa
+
+
+# --------------------------------------------------------------------------------------------
+# Values relative to an origin near the data
+#
+# Data with a large offset (1e14 + v, v in a window of width 1) keep the digits of v only while nothing weighs
+# or adds them at the offset's size: a weighted sum of the raw values is rounded to units of the offset's last
+# place (1/64 at 1e14), and the cubics fitted through 4 samples amplify that some hundredfold. So the renderers
+# work on the values minus one origin near the data, subtracted from each voxel before the weights
+# (``sample_trilinear``'s shift: differences of nearby doubles are exact), with the classifier, the isovalue and
+# the pre-integration table moved by the same origin; they add it back only to what they report in data units
+# (``info.scalar`` of mip, minip and average).
+
+
+def _window_lo(classify):
+    """The low end of the window of a ``Lut.lookup`` or a ``TransferFunction.classify``, else None."""
+    owner, func = getattr(classify, "__self__", None), getattr(classify, "__func__", None)
+    if (isinstance(owner, Lut) and func is Lut.lookup) or (
+            isinstance(owner, TransferFunction) and func is TransferFunction.classify):
+        return float(owner.domain[0])
+    return None
+
+
+def _value_origin(array, classify, mode="composite", isovalue=0.5, table=None):
+    """The value the renderers subtract from the data: one near the values whose digits matter.
+
+    The isovalue in iso mode; else the low end of the window of ``table`` (a ``PreintegrationTable``) or of a
+    ``Lut.lookup`` or ``TransferFunction.classify``; else the value in the data's range nearest 0 (other callables
+    see data values, see ``_Shifted``). 0 where that is not finite. Data through a window starting at 0, or data
+    including 0 classified by a plain callable, are not shifted at all.
+    """
+    if mode == "iso":
+        anchor = isovalue
+    elif table is not None:
+        anchor = table.lo
+    else:
+        anchor = _window_lo(classify)
+    if anchor is None:
+        anchor = 0.0
+        if array.size:
+            flat = array.reshape(-1)
+            anchor = np.clip(0.0, np.fmin.reduce(flat), np.fmax.reduce(flat))  # NaN ignored; all NaN: NaN
+    anchor = float(anchor)
+    return anchor if np.isfinite(anchor) else 0.0
+
+
+class _Shifted:
+    """A callable ``classify`` of values given relative to ``origin``: they are added back (rounded once, to the
+    data's own precision) before it sees them; its ``knots`` (data values) are moved with them."""
+
+    def __init__(self, classify, origin):
+        self.classify, self.origin = classify, origin
+        knots = getattr(classify, "knots", None)
+        if knots is not None:
+            self.knots = np.asarray(knots, dtype=np.float64) - origin
+
+    def __call__(self, values):
+        return self.classify(np.asarray(values, dtype=np.float64) + self.origin)
+
+
+def _relative(classify, origin):
+    """``classify`` of values relative to ``origin``: a ``Lut.lookup`` or ``TransferFunction.classify`` with its
+    window moved by ``-origin`` (exact where the window is near the origin: it stays a table lookup), any other
+    callable through ``_Shifted``."""
+    if origin == 0.0 or classify is None:
+        return classify
+    if _window_lo(classify) is not None:
+        owner = classify.__self__
+        lo, hi = owner.domain
+        moved = (lo - origin, hi - origin)
+        if isinstance(owner, TransferFunction):
+            return replace(owner, domain=moved).classify
+        if moved[1] > moved[0]:  # the window keeps its width (not lost in rounding far from the origin)
+            return Lut(table=owner.table, domain=moved).lookup
+    return _Shifted(classify, origin)
 
 
 def _cell_intervals(shape_zyx, rays):
@@ -746,10 +843,10 @@ def _generic_batch(classify, ch, interval, u0, u1, settings):
     ch.tau += np.bincount(ray, weights=depth, minlength=len(ch.tau))
 
 
-def _composite_chunk(array, classify, rays, cells, settings):
+def _composite_chunk(array, classify, rays, cells, settings, origin):
     table, knots, lo, scale = _composite_model(classify)
     ray, _slot, t_a, t_b, _slots = cells
-    coeffs, samples = _interval_cubics(array, rays, cells)
+    coeffs, samples = _interval_cubics(array, rays, cells, origin)
     finite = np.all(np.isfinite(coeffs), axis=1)  # a NaN voxel makes its cells NaN: transparent, as in lookups
     if not finite.all():
         ray, t_a, t_b, coeffs = ray[finite], t_a[finite], t_b[finite], coeffs[finite]
@@ -791,10 +888,11 @@ def _composite_chunk(array, classify, rays, cells, settings):
     return out, ch, float(np.abs(change).max(initial=0.0)), float(error.max(initial=0.0)), samples
 
 
-def _interval_cubics(array, rays, cells):
+def _interval_cubics(array, rays, cells, origin):
+    """Cubics of the field minus ``origin`` on the cell intervals (fitted to values of the data's own size)."""
     ray, _, t_a, t_b, _ = cells
     t = t_a[:, None] + (t_b - t_a)[:, None] * np.linspace(0.0, 1.0, 4)
-    coeffs = _sample_values(array, rays, ray, t) @ _CUBIC_FIT.T
+    coeffs = _sample_values(array, rays, ray, t, origin) @ _CUBIC_FIT.T
     return coeffs, t.size
 
 
@@ -820,8 +918,8 @@ def _critical_points(coeffs):
     return np.sort(np.where(ok, roots, 1.0), axis=1)
 
 
-def _extreme_chunk(array, classify, rays, cells, settings):
-    coeffs, samples = _interval_cubics(array, rays, cells)
+def _extreme_chunk(array, classify, rays, cells, settings, origin):
+    coeffs, samples = _interval_cubics(array, rays, cells, origin)
     ray, slot, _, _, slots = cells
     u = np.concatenate([np.zeros((len(ray), 1)), _critical_points(coeffs), np.ones((len(ray), 1))], axis=1)
     v = _cubic(coeffs[:, None, :], u)
@@ -832,8 +930,8 @@ def _extreme_chunk(array, classify, rays, cells, settings):
     return _opaque_colour(classify, value), value, samples
 
 
-def _average_chunk(array, classify, rays, cells):
-    coeffs, samples = _interval_cubics(array, rays, cells)
+def _average_chunk(array, classify, rays, cells, origin):
+    coeffs, samples = _interval_cubics(array, rays, cells, origin)
     ray, _, t_a, t_b, _ = cells
     integral = (t_b - t_a) * (coeffs @ np.array([1.0, 1 / 2, 1 / 3, 1 / 4]))  # exact for the cubic
     total = np.bincount(ray, weights=integral, minlength=len(rays.t_start))
@@ -861,10 +959,10 @@ def _first_crossing(coeffs, iso):
     return np.where(already, u[rows, piece], hi)
 
 
-def _iso_chunk(array, texture_to_world, classify, rays, cells, dirs, settings):
-    coeffs, samples = _interval_cubics(array, rays, cells)
+def _iso_chunk(array, texture_to_world, classify, rays, cells, dirs, settings, origin):
+    coeffs, samples = _interval_cubics(array, rays, cells, origin)
     ray, slot, t_a, t_b, slots = cells
-    iso = settings.isovalue
+    iso = settings.isovalue - origin  # relative to the origin, as the field (0 where the origin is the isovalue)
     u = np.concatenate([np.zeros((len(ray), 1)), _critical_points(coeffs), np.ones((len(ray), 1))], axis=1)
     reaches = np.zeros((len(rays.t_start), slots), dtype=bool)
     reaches[ray, slot] = _cubic(coeffs[:, None, :], u).max(axis=1) >= iso
@@ -954,6 +1052,13 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
     """
     settings = _settings(settings, overrides)
     array = np.asarray(array, dtype=np.float64)
+    origin = _value_origin(array, classify, settings.mode, settings.isovalue)
+    return _render_rays(array, texture_to_world, classify, origins, dirs, settings, clipping, ray_end, origin)
+
+
+def _render_rays(array, texture_to_world, classify, origins, dirs, settings, clipping, ray_end, origin):
+    """``render_rays_reference`` of a float64 ``array``, working on its values minus ``origin`` (``_value_origin``)."""
+    classify = _relative(classify, origin)
     origins = np.asarray(origins, dtype=np.float64)
     dirs = np.asarray(dirs, dtype=np.float64)
     shape = origins.shape[:-1]
@@ -980,7 +1085,7 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
             rays = block_rays.subset(idx)
             cells = _cell_intervals(array.shape, rays)
             if settings.mode == "composite":
-                rgba, work, change, error, samples = _composite_chunk(array, classify, rays, cells, settings)
+                rgba, work, change, error, samples = _composite_chunk(array, classify, rays, cells, settings, origin)
                 value = np.zeros(len(idx))
                 info.substeps = max(info.substeps, work.substeps)
                 info.pieces += work.pieces
@@ -989,12 +1094,14 @@ def render_rays_reference(array, texture_to_world, classify, origins, dirs, sett
                 info.error_estimate = max(info.error_estimate, error)
                 info.converged &= bool(error <= settings.tolerance)
             elif settings.mode in ("mip", "minip"):
-                rgba, value, samples = _extreme_chunk(array, classify, rays, cells, settings)
+                rgba, value, samples = _extreme_chunk(array, classify, rays, cells, settings, origin)
+                value = value + origin  # in data units: rounded once
             elif settings.mode == "average":
-                rgba, value, samples = _average_chunk(array, classify, rays, cells)
+                rgba, value, samples = _average_chunk(array, classify, rays, cells, origin)
+                value = value + origin
             else:
                 rgba, value, samples = _iso_chunk(array, texture_to_world, classify, rays, cells,
-                                                  flat_dirs[block][idx], settings)
+                                                  flat_dirs[block][idx], settings, origin)
             out[b0 + idx], scalar[b0 + idx] = rgba, value
             info.samples += samples
     info.scalar = scalar.reshape(shape)
@@ -1018,13 +1125,15 @@ def render_reference(array, texture_to_world, classify, view, projection, width,
     ([[1.0, 1.0]], [[3.0, 4.0]])
     """
     settings = _settings(settings, overrides)
+    array = np.asarray(array, dtype=np.float64)  # once for all bands, as the origin
+    origin = _value_origin(array, classify, settings.mode, settings.isovalue)
     band = max(1, _RAY_BLOCK // max(int(width), 1))
     image, parts = None, []
     for r0 in range(0, int(height), band):  # rows in bands: the rays of a large image are never all held
         rows = slice(r0, min(r0 + band, int(height)))
         origins, dirs = pixel_rays(view, projection, width, height, rows=rows)
         ends = None if ray_end is None else np.asarray(ray_end, np.float64)[rows]
-        rgba, part = render_rays_reference(array, texture_to_world, classify, origins, dirs, settings, clipping, ends)
+        rgba, part = _render_rays(array, texture_to_world, classify, origins, dirs, settings, clipping, ends, origin)
         if image is None:
             image = np.zeros((int(height), int(width), 4))
         image[rows] = rgba
@@ -1056,7 +1165,7 @@ def _segment_edges(t_start, t_end, dt, jitter):
     return np.concatenate([t_start[:, None], b, t_end[:, None]], axis=1)
 
 
-def _stepped_piece(array, rays, t_start, t_end, dt, jitter, classify, table, info):
+def _stepped_piece(array, rays, t_start, t_end, dt, jitter, classify, table, info, origin):
     """Premultiplied RGBA of the segments of ``[t_start, t_end]`` per ray (zero where it is empty), counted in
     ``info``."""
     t_end = np.maximum(t_end, t_start)
@@ -1064,12 +1173,12 @@ def _stepped_piece(array, rays, t_start, t_end, dt, jitter, classify, table, inf
     length = np.diff(edges, axis=1)
     local = np.arange(len(t_start))
     if table is None:
-        middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]))
+        middle = _sample_values(array, rays, local, 0.5 * (edges[:, :-1] + edges[:, 1:]), origin)
         rgb, kappa = _classify(classify, middle)
         opacity = segment_opacity(kappa * length)
         info.samples += int(np.count_nonzero(length))
     else:  # the field at each segment's quarter points, as the shader takes it (its front shared with the last back)
-        values = [_sample_values(array, rays, local, t) for t in quarter_positions(edges[:, :-1], edges[:, 1:])]
+        values = [_sample_values(array, rays, local, t, origin) for t in quarter_positions(edges[:, :-1], edges[:, 1:])]
         rgb, tau = segment_integral_sampled(table, values, length)
         opacity = segment_opacity(tau)
         info.samples += 5 * int(np.count_nonzero(length))
@@ -1117,6 +1226,10 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
     jitter = np.broadcast_to(np.asarray(jitter, dtype=np.float64), shape).reshape(-1)
     if np.any((jitter < 0) | (jitter >= 1)):
         raise ValueError("jitter must lie in [0, 1)")
+    origin = _value_origin(array, classify, table=table)
+    classify = _relative(classify, origin)
+    if table is not None and origin != 0.0:  # its window moved as the values: the origin is its low end
+        table = replace(table, lo=table.lo - origin, hi=table.hi - origin)
     all_rays, hit = _texture_rays(origins.reshape(-1, 3), np.reshape(dirs, (-1, 3)), texture_to_world, clipping)
     out = np.zeros((len(hit), 4))
     info = StepInfo(dt=float(dt), rays_hit=int(hit.sum()))
@@ -1128,9 +1241,9 @@ def render_rays_stepped(array, texture_to_world, classify, origins, dirs, dt, ji
         rays = all_rays.subset(idx)
         # Each kept piece on its own segment grid from its start, as the shader marches it; joined front to back.
         (a0, a1), (b0, b1) = rays.pieces()
-        first = _stepped_piece(array, rays, a0, a1, dt, jitter[idx], classify, table, info)
-        second = _stepped_piece(array, rays, b0, b1, dt, jitter[idx], classify, table, info) if np.any(b1 > b0) \
-            else 0.0
+        first = _stepped_piece(array, rays, a0, a1, dt, jitter[idx], classify, table, info, origin)
+        second = _stepped_piece(array, rays, b0, b1, dt, jitter[idx], classify, table, info, origin) \
+            if np.any(b1 > b0) else 0.0
         out[idx] = first + (1.0 - first[:, 3:4]) * second
     return out.reshape(shape + (4,)), info
 
