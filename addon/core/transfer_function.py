@@ -20,7 +20,7 @@ import numpy as np
 
 from . import choices, colormaps
 from .colormaps import COLORMAPS
-from .windowing import window, window_from_level_width
+from .windowing import shaped, window, window_from_level_width
 
 __all__ = [
     "as_dict",
@@ -366,7 +366,10 @@ class TransferFunction:
         >>> tf.classify([np.nan, 0.3])[1].round(6)
         array([0.      , 0.346574])
         """
-        t = self.windowed(values)
+        return self._classify_windowed(self.windowed(values), voxel_size, gradient_magnitude)
+
+    def _classify_windowed(self, t, voxel_size=1.0, gradient_magnitude=None):
+        """``classify`` of windowed positions ``t`` (NaN: transparent)."""
         nan = np.isnan(t)
         t = np.where(nan, 0.0, t)
         rgb = self.color(t)
@@ -467,9 +470,14 @@ class TransferFunction:
         if not 2 <= n <= MAX_LUT_SIZE:
             raise TransferFunctionError(f"LUT size must be in 2 .. {MAX_LUT_SIZE}, got {size!r}")
         lo, hi = self.lut_domain()
-        values = lo + (np.arange(n) / (n - 1)) * (hi - lo)
-        values[-1] = hi  # exactly, so the last entry is classified at the end of the window
-        rgb, kappa = self.classify(values, voxel_size)
+        fraction = np.arange(n) / (n - 1)
+        if self.domain[1] > self.domain[0]:  # the entries' windowed positions from their fractions, never through data
+            # units, where an offset window (1e14 + [0, 1]) would round them to a staircase of 1/64 of its width
+            rgb, kappa = self._classify_windowed(shaped(fraction, self.gamma, self.invert), voxel_size)
+        else:  # a zero-width window's table spans (lo - d, lo): the step is at its last entry
+            values = lo + fraction * (hi - lo)
+            values[-1] = hi  # exactly, so the last entry is classified at the end of the window
+            rgb, kappa = self.classify(values, voxel_size)
         table = np.empty((n, 4), dtype=np.float32)
         table[:, :3] = rgb
         with np.errstate(over="ignore"):  # reported just below, with what to do

@@ -84,6 +84,18 @@ def window(values, lo, hi, gamma=1.0, invert=False):
         t = (np.clip(v, lo, hi) - lo) / width
     else:
         t = np.where(np.isnan(v), np.nan, (v >= lo).astype(np.float64))
+    return shaped(t, gamma, invert)
+
+
+def shaped(fraction, gamma=1.0, invert=False):
+    """The windowed value of a fraction ``(v - lo) / (hi - lo)`` of the window: ``fraction ** gamma``, then
+    ``1 - t`` if ``invert`` (``window`` after its quotient; a table's entries are fractions of its window, which
+    in data units an offset window such as ``1e14 + [0, 1]`` would round).
+
+    >>> shaped([0.0, 0.25, 1.0], gamma=2.0, invert=True)
+    array([1.    , 0.9375, 0.    ])
+    """
+    t = np.asarray(fraction, dtype=np.float64)
     if gamma != 1.0:
         t = t**gamma
     if invert:

@@ -443,3 +443,15 @@ def test_json_doc_example_is_the_bone_preset():
     example = text.split("```json\n", 1)[1].split("```", 1)[0]
     assert from_json(example) == preset("ct_bone")
     assert example.strip() == to_json(preset("ct_bone"))
+
+
+@pytest.mark.parametrize("offset", [1e12, 1e14, -1e14])
+def test_the_table_of_an_offset_window_is_the_table_of_the_window_it_shifts(offset):
+    """Entry i is the TF at the window's fraction i / (N - 1); in data units, 1e14 + i / (N - 1) rounds to steps of
+    1/64 of a window of width 1, so the table was a staircase (0.041 off at 1e14). The GPU and the reference both
+    draw the table, so both were off alike."""
+    points = dict(opacity_points=((0.0, 0.0), (0.3, 0.1), (0.6, 0.9), (1.0, 0.2)), colormap="viridis", gamma=0.7)
+    plain = TransferFunction(domain=(0.0, 1.0), **points).bake(size=4096)
+    shifted = TransferFunction(domain=(offset, offset + 1.0), **points).bake(size=4096)
+    np.testing.assert_array_equal(shifted.table, plain.table)
+    assert shifted.domain == (offset, offset + 1.0)

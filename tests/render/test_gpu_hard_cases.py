@@ -84,18 +84,11 @@ def gpu_frames(array, t2w, tf, cameras, *, step_voxels=0.5, mode="composite", fe
     return run_on_gpu(job)
 
 
-def reference_image(array, t2w, tf, camera, mode="composite", isovalue=0.0, shift=0.0):
-    """The float64 reference; ``shift`` is subtracted from the data, the window and the isovalue first (exact
-    in float64), for data whose offset float64 itself resolves only coarsely."""
-    from dataclasses import replace
-
+def reference_image(array, t2w, tf, camera, mode="composite", isovalue=0.0):
+    """The float64 reference, on the data as they are (offset data included: it keeps their digits itself)."""
     from volray.addon.core.reference import render_reference
 
     view, proj = camera
-    if shift:
-        array = np.asarray(array, np.float64) - shift
-        tf = replace(tf, domain=(tf.domain[0] - shift, tf.domain[1] - shift))
-        isovalue = isovalue - shift
     extra = {"tolerance": 1e-5} if mode == "composite" else {}  # converged far below the 1/255 compared here
     image, _info = render_reference(array, t2w, tf.bake(voxel_size=1.0).lookup, view, proj, W, H, mode=mode,
                                     isovalue=isovalue, **extra)
@@ -136,12 +129,6 @@ STORAGE_CASES = {
 }
 
 
-#: Offsets the float64 reference takes off before integrating: at 1e12 a float64 holds the data's 0.01 range
-#: to 1 %, and the reference's composite integration (cut where the field crosses the LUT's entries) does
-#: not converge there; the GPU, working in stored units, needs no such help.
-REFERENCE_SHIFT = {"float64 offset 1e12": 1.0e12}
-
-
 @pytest.mark.parametrize("name", list(STORAGE_CASES))
 def test_storage_keeps_what_the_data_says(volray, name):
     array = STORAGE_CASES[name]()
@@ -152,7 +139,7 @@ def test_storage_keeps_what_the_data_says(volray, name):
     cameras = [view_from(random_directions(1, seed=len(name))[0], array.shape)]
     frames = gpu_frames(array, t2w, tf, cameras)
     for frame, camera in zip(frames, cameras):
-        ref = reference_image(array, t2w, tf, camera, shift=REFERENCE_SHIFT.get(name, 0.0))
+        ref = reference_image(array, t2w, tf, camera)
         assert ref[..., 3].max() > 0.3, "the scene must show the volume"
         assert_within_tolerance(frame.color, ref, name)
 
@@ -170,7 +157,7 @@ def test_storage_cases_in_exact_modes(volray, name, mode):
     cameras = [view_from(d, array.shape) for d in random_directions(2, seed=3)]
     frames = gpu_frames(array, t2w, tf, cameras, mode=mode, isovalue=iso)
     for frame, camera in zip(frames, cameras):
-        ref = reference_image(array, t2w, tf, camera, mode=mode, isovalue=iso, shift=REFERENCE_SHIFT.get(name, 0.0))
+        ref = reference_image(array, t2w, tf, camera, mode=mode, isovalue=iso)
         assert ref[..., 3].max() == 1.0
         assert_within_tolerance(frame.color, ref, (name, mode))
 
