@@ -149,6 +149,8 @@ def parse_nrrd_header(path) -> NrrdHeader:
             if line.startswith("#"):
                 continue
             _parse_line(header, number, line)
+            if (header.fields.get("data file", "").split() or [""])[0].upper() == "LIST":
+                break  # file names follow, one a line: refused with its own message, not as malformed fields
     return header
 
 

@@ -224,3 +224,12 @@ def test_header_values_are_never_evaluated(tmp_path):
     body = BASIC + "encoding: raw\nspace origin: (__import__('os').system('false'),0,0)\ndata file: d.raw\n"
     with pytest.raises(VolumeReadError, match="must be numbers"):
         nrrd.read_nhdr(_header(tmp_path, body, DATA))
+
+
+def test_a_list_of_data_files_is_refused_with_its_own_message(tmp_path):
+    """``data file: LIST`` is followed by one file name a line; those lines were reported as malformed fields."""
+    (tmp_path / "s0.raw").write_bytes(DATA)
+    path = tmp_path / "list.nhdr"
+    path.write_text("NRRD0004\n" + BASIC + "encoding: raw\ndata file: LIST\ns0.raw\ns1.raw\n")
+    with pytest.raises(VolumeReadError, match="multi-file data .LIST or a numbered pattern. is not supported"):
+        nrrd.read_nhdr(path)
