@@ -238,12 +238,10 @@ def _find_volume(spec: str):
 
 def _load_tf(args, volume):
     from ..core import transfer_function as tfm
-    from ..core import windowing
 
     spec = args.tf
     if spec is None:
-        domain = args.window or windowing.data_range(volume.array, percentiles=(0.5, 99.5))
-        return tfm.preset("grayscale_ramp", domain=domain)
+        return tfm.preset_for_data("grayscale_ramp", volume.array, domain=args.window)
     if Path(spec).is_file():
         try:
             tf = tf_json.load_json(spec)
@@ -252,8 +250,8 @@ def _load_tf(args, volume):
         if args.window:
             tf = replace(tf, domain=args.window)
         return tf
-    if spec in tfm.PRESETS:
-        return tfm.preset(spec, domain=args.window)
+    if spec in tfm.PRESETS:  # fitted to the data as the preset table says (MRI 1-99 %, ...) unless --window
+        return tfm.preset_for_data(spec, volume.array, domain=args.window)
     if spec.lower().endswith(".json") or "/" in spec:
         raise InputError(f"cannot read the transfer function file {spec}: it does not exist")
     raise BatchUsageError(f"--tf {spec!r} is neither a file nor a preset; presets: {', '.join(tfm.PRESETS)}")

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import choices, colormaps
 from .colormaps import COLORMAPS
-from .windowing import shaped, window, window_from_level_width
+from .windowing import data_range, shaped, window, window_from_level_width
 
 __all__ = [
     "as_dict",
@@ -36,6 +36,7 @@ __all__ = [
     "extinction_from_opacity",
     "opacity_from_extinction",
     "preset",
+    "preset_for_data",
 ]
 
 ALPHA_MAX = 1.0 - 1e-12
@@ -693,3 +694,21 @@ def preset(name, domain=None):
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}")
     return PRESETS[name](None if domain is None else tuple(domain))
+
+
+def preset_for_data(name, array, domain=None):
+    """``preset(name)`` fitted to a volume as the preset table says (``choices.TF_PRESETS`` ``data_window``): over
+    the data's percentiles (MRI 1-99 %, grayscale 0.5-99.5 %), its full range (smoke density), or the preset's own
+    window in data units (CT, Hounsfield); ``domain`` (the user's window) wins over all of them.
+
+    >>> data = np.arange(1001.0)
+    >>> preset_for_data("mri", data).domain, preset_for_data("smoke_density", data).domain
+    ((10.0, 990.0), (0.0, 1000.0))
+    >>> preset_for_data("ct_bone", data).domain, preset_for_data("mri", data, domain=(5, 6)).domain
+    ((-500.0, 1500.0), (5.0, 6.0))
+    """
+    if domain is None:
+        window = choices.by_id(choices.TF_PRESETS, name).data_window
+        if window != ():
+            domain = data_range(array, percentiles=window)
+    return preset(name, domain=domain)

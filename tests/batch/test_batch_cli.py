@@ -501,3 +501,23 @@ def test_nan_voxels_are_reported_and_their_fill_chosen_with_nonfinite(tmp_path):
     unchanged = plan_job(batch_args.parse_args([str(volume), *RAW]))
     unchanged.notes = []
     assert unchanged.job_hash() == jobs[0].job_hash()  # the log's notes are not what the frames depend on
+
+
+@pytest.mark.parametrize("preset, percentiles", [("mri", (1.0, 99.0)), ("grayscale_ramp", (0.5, 99.5)),
+                                                 ("smoke_density", None), ("ct_bone", ())])
+def test_a_preset_is_fitted_to_the_data_as_the_preset_table_says(data, preset, percentiles):
+    """``--tf mri`` kept the builder's 0..1 window on 0..199 data (every voxel above 1 saturated); the table says
+    MRI is over the data's 1-99 %, the ramp over 0.5-99.5 %, smoke over the full range, CT over its own HU."""
+    from volray.addon.batch.job import plan_job
+    from volray.addon.core import windowing
+    from volray.addon.io.formats import read_volume
+
+    job = plan_job(batch_args.parse_args([str(data["volume"]), *RAW, "--tf", preset]))
+    domain = tuple(tf_json.from_json(job.tf_json).domain)
+    if percentiles == ():
+        assert domain == tfm.preset(preset).domain
+    else:
+        array = read_volume(data["volume"], **job.read_options).array
+        assert domain == pytest.approx(windowing.data_range(array, percentiles=percentiles))
+    windowed = plan_job(batch_args.parse_args([str(data["volume"]), *RAW, "--tf", preset, "--window", "2:3"]))
+    assert tuple(tf_json.from_json(windowed.tf_json).domain) == (2.0, 3.0)
