@@ -289,9 +289,9 @@ def build_parser(prog: str = "volray render") -> argparse.ArgumentParser:
                            "with several channels, once per channel in channel order (or not at all)")
     look.add_argument("--window", metavar="MIN:MAX", type=parse_window,
                       help="window in data units: replaces the TF's domain (the TF's shape is stretched over it)")
-    look.add_argument("--mode", choices=MODES, default="composite",
+    look.add_argument("--mode", choices=MODES, default=None,
                       help="; ".join(f"{m.id}: {m.label.lower()}" for m in choices.RENDER_MODES)
-                           + " (default composite)")
+                           + " (default composite; iso at 0 for a VDB level set)")
     look.add_argument("--isovalue", type=float, metavar="V",
                       help="iso mode: surface value in data units (default: the middle of the TF's window)")
     look.add_argument("--evaluation", choices=choices.ids(choices.EVALUATIONS), default="exact",
@@ -459,6 +459,8 @@ def parse_args(argv, prog: str = "volray render") -> argparse.Namespace:
     """
     parser = build_parser(prog)
     args = parser.parse_args(argv)
+    args.mode_given = args.mode is not None  # a VDB level set draws its surface unless a mode is asked for
+    args.mode = args.mode or "composite"
     if args.step is not None and not (math.isfinite(args.step) and args.step >= STEP_VOXELS_MIN):
         parser.error(f"--step must be a number of voxels >= {STEP_VOXELS_MIN:g} (the smallest step VolRay takes), "
                      f"got {args.step}")

@@ -191,9 +191,17 @@ def _read_options(args, path: Path) -> dict:
         except VolumeReadError as exc:
             raise BatchUsageError(str(exc)) from None
     if kind == "vdb":
+        from ..io import vdb
+
         expose_openvdb()
         if args.grid:
             options["grid"] = args.grid
+        try:
+            grid = vdb.choose_grid(path, vdb.list_grids(path), args.grid or None)
+        except (VolumeReadError, OSError) as exc:
+            raise InputError(f"cannot read {path}: {exc}") from None
+        if grid.is_level_set:  # signed distances, negative inside: read negated, as the import does
+            options["negate"] = True
     for flag, name, what in (("--series", "series", "DICOM series"),
                              ("--time-index", "time_index", "NIfTI and TIFF files with time points")):
         value = getattr(args, name, None)
@@ -355,14 +363,22 @@ def plan_job(args) -> BatchJob:
         raise BatchUsageError(f"--out {args.out} has no #### for the frame number, but {len(frames)} frames "
                               "are to be rendered")
     size = args.size or (scene_defaults["size"] if scene_defaults else (512, 512))
-    isovalue = args.isovalue if args.isovalue is not None else 0.5 * (tf.domain[0] + tf.domain[1])
+    level_set = bool(volume.metadata.get("level_set"))
+    mode = args.mode if getattr(args, "mode_given", True) or not level_set else "iso"
+    if args.isovalue is not None:
+        isovalue = args.isovalue
+    else:  # a level set's surface is its zero crossing; else the middle of the window
+        isovalue = 0.0 if level_set else 0.5 * (tf.domain[0] + tf.domain[1])
     corners = box_corners(volume.texture_to_object).tolist()
     _check_crop(getattr(args, "crop", None), volume.array.shape, bool(getattr(args, "crop_outside", False)))
     return BatchJob(
         volume=str(first),
         read_options=options, sequence=sequence, tf_json=tf_text, tf_hash=tf_hash, channels=channels, labels=labels,
-        notes=[f"{first.name}: {text}" for _level, text in reading_notes(volume.metadata, "--nonfinite")],
-        mode=args.mode, isovalue=float(isovalue), step=float(args.step), width=size[0], height=size[1],
+        notes=[f"{first.name}: {text}" for _level, text in reading_notes(volume.metadata, "--nonfinite")]
+        + ([f"{first.name}: grid {volume.metadata.get('grid')!r} is a level set (values negated, inside positive): "
+            + ("drawn as its zero isosurface; --mode composite integrates it instead" if mode == "iso" else
+               f"rendered in {mode} mode as asked")] if level_set else []),
+        mode=mode, isovalue=float(isovalue), step=float(args.step), width=size[0], height=size[1],
         camera=None if args.camera_from else str(args.camera),
         camera_from=str(Path(args.camera_from).absolute()) if args.camera_from else None,
         base_frame=sequence["frames"][0] if sequence is not None else 1, frames=frames,

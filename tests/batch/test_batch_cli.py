@@ -521,3 +521,28 @@ def test_a_preset_is_fitted_to_the_data_as_the_preset_table_says(data, preset, p
         assert domain == pytest.approx(windowing.data_range(array, percentiles=percentiles))
     windowed = plan_job(batch_args.parse_args([str(data["volume"]), *RAW, "--tf", preset, "--window", "2:3"]))
     assert tuple(tf_json.from_json(windowed.tf_json).domain) == (2.0, 3.0)
+
+
+def test_a_level_set_vdb_renders_its_surface_in_the_batch_as_on_import(tmp_path):
+    """The batch integrated a level set's signed distances (or, with --mode iso, found the box): the import reads
+    it negated and draws the zero isosurface; the batch now does the same unless --mode asks otherwise."""
+    from reader_samples import openvdb_or_skip
+
+    from volray.addon.batch.job import plan_job
+
+    vdb = openvdb_or_skip()
+    sphere = vdb.createLevelSetSphere(radius=5.0, center=(0, 0, 0), voxelSize=0.5, halfWidth=3.0)
+    sphere.name = "surface"
+    path = tmp_path / "ls.vdb"
+    vdb.write(str(path), sphere)
+    job = plan_job(batch_args.parse_args([str(path), "--size", "33x33"]))
+    assert (job.mode, job.isovalue, job.read_options.get("negate")) == ("iso", 0.0, True)
+    assert any("is a level set" in note for note in job.notes)
+    asked = plan_job(batch_args.parse_args([str(path), "--mode", "composite"]))
+    assert asked.mode == "composite" and asked.read_options.get("negate") is True
+    out = tmp_path / "ls.exr"
+    cli(path, "--camera", "front", "--size", "33x33", "--no-jitter", "--out", out)
+    channels = read_exr(out)[0]
+    hit, box = int((channels["A"] > 0.5).sum()), int((channels["samples"] > 0).sum())
+    # A sphere of radius 5 in its box of half-size 6.5 covers about pi / 4 (5 / 6.5)^2 = 0.46 of the box's pixels.
+    assert 0.3 < hit / box < 0.62, (hit, box)
