@@ -31,6 +31,22 @@ def exr_metadata(values: dict) -> dict:
     return {f"volray.{key}": str(values[key]) for key in sorted(values)}
 
 
+HALF_MAX = float(np.finfo(np.float16).max)  # 65504
+
+
+def half_overflow(color) -> str | None:
+    """What ``--half`` clamps in ``color`` (values beyond 65504, which half floats would store as inf), or None.
+
+    >>> half_overflow(np.array([[[1e6, 0.5, 0.0, 1.0]]])), half_overflow(np.zeros((1, 1, 4))) is None
+    ('1 RGBA value(s) beyond 65504 (half float) clamped to it; write float EXR (no --half) to keep them', True)
+    """
+    count = int(np.count_nonzero(np.abs(np.asarray(color, dtype=np.float32)) > HALF_MAX))
+    if not count:
+        return None
+    return (f"{count} RGBA value(s) beyond {HALF_MAX:g} (half float) clamped to it; write float EXR (no --half) to "
+            "keep them")
+
+
 def write_frame_exr(path, color, depth, samples, *, half: bool = False, metadata: dict | None = None) -> None:
     """Write one frame as an OpenEXR file (exactly at ``path``; use ``frames.atomic_write`` around it).
 
@@ -59,6 +75,8 @@ def write_frame_exr(path, color, depth, samples, *, half: bool = False, metadata
     color = np.asarray(color, dtype=np.float32)
     height, width = color.shape[:2]
     rgba_type = np.float16 if half else np.float32
+    if half:  # beyond half's range a cast gives inf: clamped (half_overflow says so in the log and the metadata)
+        color = np.clip(color, -HALF_MAX, HALF_MAX)
     # EXR scanlines run top to bottom; VolRay images have row 0 at the bottom.
     channels = {name: color[::-1, :, i].astype(rgba_type) for i, name in enumerate("RGBA")}
     channels["Z"] = np.asarray(depth, dtype=np.float32).reshape(height, width)[::-1]

@@ -23,7 +23,7 @@ from ..core.version import volray_version
 from ..io import tf_json
 from .args import parse_camera
 from .cameras import camera_for_frame
-from .frame_exr import exr_metadata, matrix_text, write_frame_exr
+from .frame_exr import exr_metadata, half_overflow, matrix_text, write_frame_exr
 from .frames import atomic_write
 from .job import BatchJob, InputError, expose_openvdb
 from .mixture_job import apply_mixture, mixture_metadata
@@ -255,6 +255,9 @@ class FrameRenderer:
             passes, meta = self._render_reference(bpy, record, path)
         record.render_seconds = time.perf_counter() - start
         meta.update(self._metadata(frame, path))
+        overflow = half_overflow(passes["color"]) if self.job.half else None
+        if overflow:
+            meta.update(self._note_warnings(record, [w for w in (meta.get("warnings"), overflow) if w]))
         if abandon is not None and abandon():
             raise FrameAbandoned(f"frame {frame} was rendered but not written: the run was stopped")
         write_start = time.perf_counter()

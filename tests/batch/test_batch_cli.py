@@ -546,3 +546,17 @@ def test_a_level_set_vdb_renders_its_surface_in_the_batch_as_on_import(tmp_path)
     hit, box = int((channels["A"] > 0.5).sum()), int((channels["samples"] > 0).sum())
     # A sphere of radius 5 in its box of half-size 6.5 covers about pi / 4 (5 / 6.5)^2 = 0.46 of the box's pixels.
     assert 0.3 < hit / box < 0.62, (hit, box)
+
+
+def test_half_exr_clamps_values_beyond_half_and_says_so(tmp_path):
+    """--half cast values above 65504 to +inf silently (only numpy's RuntimeWarning leaked)."""
+    from volray.addon.batch.frame_exr import half_overflow, write_frame_exr
+
+    color = np.zeros((2, 3, 4), np.float32)
+    color[0, 0] = (1e6, -2e5, 0.5, 1.0)
+    assert half_overflow(color).startswith("2 RGBA value(s) beyond 65504")
+    path = tmp_path / "h.exr"
+    write_frame_exr(path, color, np.full((2, 3), 1e10), np.zeros((2, 3)), half=True)
+    channels, _ = read_exr(path)
+    assert channels["R"].dtype == np.float16 and float(channels["R"].max()) == 65504.0
+    assert float(channels["G"].min()) == -65504.0 and np.all(np.isfinite(channels["R"]))
