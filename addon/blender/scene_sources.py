@@ -1,6 +1,13 @@
 """Where a VolRay object's data and TFs come from (bpy glue, below ``scene_volumes`` and ``scene_mixture``): its
 files read through the session's data cache (a sequence's file of the frame drawn), and the TF of its settings or
-of one of its channels (node tree, JSON, or the default ramp over the data)."""
+of one of its channels (node tree, JSON, or the default ramp over the data).
+
+The default ramp of a sequence object (numbered files, or the time points of one 4D file) is one TF for all its
+frames, as in the batch command: the ramp over the series' first file (its first time point), not over the frame
+drawn, which would re-window every frame (a growing smoke would look static). ``read_source`` hands out the frame's
+data key as a :class:`SourceKey`, which names that first file; ``default_tf`` reads it once (through the data cache)
+and keeps the TF by the first file's path, stat and options, so later draws read nothing more.
+"""
 
 from __future__ import annotations
 
@@ -14,15 +21,70 @@ class SceneVolumeError(RuntimeError):
     """A VolRay object cannot be drawn; the message names the object and the fix."""
 
 
-def default_tf(array, key=None):
-    """Grayscale ramp over the data's 0.5-99.5 % range (computed once per data key)."""
+_MAX_SEQUENCE_TFS = 64
+
+
+class SourceKey(tuple):
+    """A data key (equal to, and hashed as, the plain tuple) of a sequence object's frame, which also names the
+    file whose data sets the sequence's default TF: ``tf_source = (path, read options)`` of its first file."""
+
+    tf_source: tuple = ()
+
+
+def _with_tf_source(key, path: str, options: dict):
+    out = SourceKey(key)
+    out.tf_source = (path, options)
+    return out
+
+
+def _ramp(array):
     from ..core import transfer_function, windowing
 
-    def make():
-        lo, hi = windowing.data_range(array, percentiles=(0.5, 99.5))
-        return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
+    lo, hi = windowing.data_range(array, percentiles=(0.5, 99.5))
+    return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
 
-    return make() if key is None else session.current().resources.cached("default_tf", key, make)
+
+def _tf_source(key):
+    """``(path, options, component)`` of the data that sets a key's default TF, or None: the data itself."""
+    component = 0
+    if isinstance(key, tuple) and len(key) == 3 and key[1] == "component":  # scene_mixture's channel keys
+        key, component = key[0], int(key[2])
+    source = getattr(key, "tf_source", ())
+    return (*source, component) if source else None
+
+
+def default_tf(array, key=None):
+    """Grayscale ramp over the data's 0.5-99.5 % range (computed once per data key); for a sequence's frame
+    (a ``SourceKey`` from ``read_source``), over its first file's, once per version of that file."""
+    from ..io.data_cache import file_key
+
+    source = _tf_source(key)
+    if source is None:
+        return _ramp(array) if key is None else session.current().resources.cached("default_tf", key,
+                                                                                   lambda: _ramp(array))
+    path, options, component = source
+    resources = session.current().resources
+
+    def make():
+        _key, first = resources.data_cache.get(path, options)
+        parts = getattr(first, "all_channels", (first.array,))
+        return _ramp(parts[component] if component < len(parts) else first.array)
+
+    # One table of them (not one cached entry each, which the resources keep only a few of by kind): many
+    # sequence objects must not read their first files again at every draw.
+    held = resources.cached("sequence_default_tfs", "table", dict)
+    try:
+        identity = (file_key(path, options), component)  # a stat, no read: the first file's version
+        tf = held.get(identity)
+        if tf is None:
+            tf = make()
+            if len(held) >= _MAX_SEQUENCE_TFS:
+                held.pop(next(iter(held)))
+            held[identity] = tf
+        return tf
+    except (OSError, ValueError) as exc:
+        raise SceneVolumeError(f"cannot read {path!r}, the first file of the sequence, whose range sets the default "
+                               f"transfer function: {exc}") from exc
 
 
 def settings_tf(settings, owner: str, default):
@@ -86,18 +148,23 @@ def read_source(obj, source_path: str, read_options: str, frame: int | None = No
     library = getattr(getattr(obj, "original", obj), "library", None)
     path = bpy.path.abspath(source_path, library=library)
     time_points = options.pop("time_points", None)  # io.sequence_frames.TIME_POINTS_OPTION
+    tf_source = None  # a sequence's first file (and options): its range sets the default TF of every frame
     if getattr(settings, "use_sequence", False) and options.pop("time_series", False):  # one 4D file's time points
+        tf_source = (path, {**options, "time_index": 0})
         options = _time_point_options(path, options, settings, frame, owner, time_points)
     elif getattr(settings, "use_sequence", False):
-        from ..io.sequence_frames import frame_file
+        from ..io.sequence_frames import frame_file, sequence_of
 
         try:
+            first = sequence_of(path)
+            tf_source = (str(first.path(first.first)), options)
             path = frame_file(path, _scene_frame() if frame is None else frame, settings.frame_offset,
                               settings.frame_mode)
         except ValueError as exc:
             raise SceneVolumeError(f"{owner}: cannot follow the sequence {path!r}: {exc}; fix the object's "
                                    "VolRay source path or its frame settings") from exc
     try:
-        return session.current().resources.data_cache.get(path, options)
+        key, volume = session.current().resources.data_cache.get(path, options)
     except (OSError, ValueError) as exc:
         raise SceneVolumeError(f"{owner}: cannot read {path!r}: {exc}") from exc
+    return (key if tf_source is None else _with_tf_source(key, *tf_source)), volume
