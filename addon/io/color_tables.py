@@ -100,7 +100,7 @@ def parse_color_table(text: str, source: str = "<string>") -> LabelTable:
 def read_color_table(path) -> LabelTable:
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        text = path.read_text(encoding="utf-8-sig", errors="replace")
     except OSError as exc:
         raise ColorTableError(f"{path}: cannot read the colour table ({exc.strerror or exc})") from None
     return parse_color_table(text, str(path))

@@ -70,3 +70,11 @@ def test_table_rows_list_labels_without_entry():
     assert "2 label value(s) with no colour table entry" in rows.warning() and "5, 9" in rows.warning()
     np.testing.assert_allclose(rows.table[5, :3], FALLBACK_COLOUR)
     assert rows.table[0, 3] == 0.0  # Background: opacity 0, no extinction
+
+
+def test_a_table_saved_with_a_byte_order_mark_and_crlf_is_read(tmp_path):
+    """Windows editors save UTF-8 with a BOM; its first line was refused as '\\ufeff# c'."""
+    path = tmp_path / "bom.ctbl"
+    path.write_bytes(b"\xef\xbb\xbf# c\r\n1 a 255 0 0 255\r\n")
+    table = read_color_table(path)
+    assert [e.name for e in table.entries] == ["a"]
