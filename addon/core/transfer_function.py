@@ -480,9 +480,12 @@ class TransferFunction:
             values[-1] = hi  # exactly, so the last entry is classified at the end of the window
             rgb, kappa = self.classify(values, voxel_size)
         table = np.empty((n, 4), dtype=np.float32)
-        table[:, :3] = rgb
         with np.errstate(over="ignore"):  # reported just below, with what to do
+            table[:, :3] = rgb
             table[:, 3] = kappa
+        if not np.all(np.isfinite(table[:, :3])):
+            raise TransferFunctionError("a colour overflows float32 (beyond 3.4e38): use colours of a sane size "
+                                        "(linear RGB, 1 is white)")
         if not np.all(np.isfinite(table)):
             raise TransferFunctionError(
                 f"the extinction overflows float32 (ref_length {self.ref_length_world(voxel_size)!r} world units "

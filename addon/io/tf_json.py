@@ -55,25 +55,46 @@ _KNOWN_KEYS = (*_REQUIRED_KEYS, "colormap", "color_points", "gradient_opacity_po
 _KEYS_SINCE_VERSION = {"gradient_opacity_points": 2}
 
 
-def _reject_constant(name):
-    raise TransferFunctionError(f"{name} is not allowed (numbers must be finite)")
+class _NonFinite(str):
+    """Where the JSON text had NaN / Infinity / -Infinity (refused after parsing, naming the key)."""
+
+
+def _nonfinite_at(doc):
+    """``(key path, constant)`` of the first non-finite constant in a parsed document, or None (iterative: a
+    document nested as deep as the parser allows must not overflow the stack here)."""
+    stack = [("", doc)]
+    while stack:
+        where, value = stack.pop()
+        if isinstance(value, _NonFinite):
+            return where, str(value)
+        if isinstance(value, dict):
+            items = [(f"{where}.{k}" if where else str(k), v) for k, v in value.items()]
+        elif isinstance(value, list):
+            items = [(f"{where}[{i}]", v) for i, v in enumerate(value)]
+        else:
+            continue
+        stack.extend(reversed(items))  # document order
+    return None
 
 
 def _parse_document(text, source):
     if not isinstance(text, str):
         raise TransferFunctionError(f"{source}: expected JSON text (str), got {type(text).__name__}")
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        constants = []
+        doc = json.loads(text, parse_constant=lambda name: constants.append(name) or _NonFinite(name))
     except json.JSONDecodeError as exc:
         raise TransferFunctionError(
             f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"
         ) from exc
-    except TransferFunctionError:  # NaN / Infinity, refused by _reject_constant
-        raise
     except ValueError as exc:  # an integer of more than 4300 digits (Python's int limit)
         raise TransferFunctionError(f"{source}: not a usable TF JSON: {exc}") from None
     except RecursionError:  # arrays or objects nested thousands deep
         raise TransferFunctionError(f"{source}: not a usable TF JSON: nested too deeply") from None
+    found = _nonfinite_at(doc) if constants else None
+    if found:
+        raise TransferFunctionError(f"{source}: {found[0] or 'the document'}: {found[1]} is not allowed (numbers "
+                                    "must be finite)")
     if not isinstance(doc, dict):
         raise TransferFunctionError(f"{source}: the top level must be a JSON object, got {type(doc).__name__}")
     return doc

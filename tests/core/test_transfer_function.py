@@ -4,6 +4,7 @@ import dataclasses
 import doctest
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -455,3 +456,26 @@ def test_the_table_of_an_offset_window_is_the_table_of_the_window_it_shifts(offs
     shifted = TransferFunction(domain=(offset, offset + 1.0), **points).bake(size=4096)
     np.testing.assert_array_equal(shifted.table, plain.table)
     assert shifted.domain == (offset, offset + 1.0)
+
+
+@pytest.mark.parametrize("constant, where", [("NaN", "opacity_points[1][1]"), ("Infinity", "domain[0]"),
+                                             ("-Infinity", "ref_length")])
+def test_a_non_finite_number_in_tf_json_is_refused_naming_the_source_and_the_key(constant, where):
+    """docs/TF_JSON.md: an error starts with the source and names the key; NaN was refused with neither."""
+    doc = {"format": "volray-tf", "version": 1, "domain": [0, 1], "gamma": 1, "invert": False,
+           "opacity_points": [[0, 0], [1, 1]], "ref_length": 1, "ref_unit": "voxel"}
+    text = json.dumps(doc)
+    if where.startswith("opacity"):
+        text = text.replace("[1, 1]]", f"[1, {constant}]]")
+    elif where.startswith("domain"):
+        text = text.replace('"domain": [0, 1]', f'"domain": [{constant}, 1]')
+    else:
+        text = text.replace('"ref_length": 1', f'"ref_length": {constant}')
+    with pytest.raises(TransferFunctionError, match=rf"^my_tf\.json: {re.escape(where)}: {constant} is not allowed"):
+        from_json(text, "my_tf.json")
+
+
+def test_a_colour_beyond_float32_is_blamed_on_the_colour_not_on_ref_length():
+    tf = TransferFunction(color_points=((0.0, 1e39, 0.0, 0.0),), opacity_points=((0.0, 0.5),))
+    with pytest.raises(TransferFunctionError, match="a colour overflows float32"):
+        tf.bake(size=8)
