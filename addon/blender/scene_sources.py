@@ -166,5 +166,6 @@ def read_source(obj, source_path: str, read_options: str, frame: int | None = No
     try:
         key, volume = session.current().resources.data_cache.get(path, options)
     except (OSError, ValueError) as exc:
-        raise SceneVolumeError(f"{owner}: cannot read {path!r}: {exc}") from exc
+        advice = "; fix the object's VolRay source path" if isinstance(exc, FileNotFoundError) else ""
+        raise SceneVolumeError(f"{owner}: cannot read {path!r}: {exc}{advice}") from exc
     return (key if tf_source is None else _with_tf_source(key, *tf_source)), volume

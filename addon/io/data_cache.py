@@ -21,7 +21,7 @@ def file_stat(path: str) -> tuple:
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise FileNotFoundError(f"volume file not found: {path!r}; fix the object's VolRay source path") from None
+        raise FileNotFoundError(f"volume file not found: {path!r}") from None
     return (path, st.st_size, st.st_mtime_ns)
 
 
