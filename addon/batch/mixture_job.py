@@ -2,10 +2,12 @@
 ``--label-smooth``): planned from the files before any frame, applied to the job's object, recorded in the EXR.
 
 Channels, in order: VOLUME's own (its components for a multi-component NRRD / MetaImage), then the ``--channels``
-items (more grids of a .vdb VOLUME, else files of VOLUME's shape, each with its components). With ``--labels`` the
-last channel is the label map and the others its scalar channels; each scalar channel takes one ``--tf`` in order,
-or none takes any (each gets the default ramp over its own data). Counts and shapes that do not fit are usage
-errors (exit status 2), unreadable files and tables input errors (exit status 1).
+items (more grids of a .vdb VOLUME, else files of VOLUME's shape, each with its components). Channels must also
+share VOLUME's placement (index-to-world transform, ``core.channels.check_channels``); the grids of one VDB file that
+share a transform are read onto the union of their active boxes (``io.vdb.shared_box``), so they always fit. With
+``--labels`` the last channel is the label map and the others its scalar channels; each scalar channel takes one
+``--tf`` in order, or none takes any (each gets the default ramp over its own data). Counts, shapes and placements
+that do not fit are usage errors (exit status 2), unreadable files and tables input errors (exit status 1).
 """
 
 from __future__ import annotations
@@ -34,8 +36,8 @@ def _read(path, options):
 def _components(name, path, options, volume) -> list:
     parts = getattr(volume, "all_channels", (volume.array,))
     names = [name] if len(parts) == 1 else [f"{name} {k + 1}" for k in range(len(parts))]
-    return [{"name": n, "path": path, "options": options, "component": k, "array": a}
-            for k, (n, a) in enumerate(zip(names, parts))]
+    return [{"name": n, "path": path, "options": options, "component": k, "array": a,
+             "placement": volume.index_to_object} for k, (n, a) in enumerate(zip(names, parts))]
 
 
 def _listed_channels(args, first: Path, options: dict, read_options) -> list:
@@ -108,7 +110,8 @@ def plan_channels(args, first: Path, options: dict, volume, sequence, read_optio
             raise BatchUsageError(f"--tf given {len(args.tfs)} times for 1 channel ({first.name})")
         return [], None
     try:
-        check_channels([c["array"] for c in channels], [c["name"] for c in channels])
+        check_channels([c["array"] for c in channels], [c["name"] for c in channels],
+                       [c["placement"] for c in channels])
     except ChannelError as exc:
         raise BatchUsageError(str(exc)) from None
     scalars = channels[:-1] if labels_spec else channels
@@ -118,7 +121,7 @@ def plan_channels(args, first: Path, options: dict, volume, sequence, read_optio
     if labels_spec:
         labels = {**_label_table(labels_spec), "smooth": bool(getattr(args, "label_smooth", False))}
         channels[-1]["tf_json"] = ""
-    return [{k: v for k, v in c.items() if k != "array"} for c in channels], labels
+    return [{k: v for k, v in c.items() if k not in ("array", "placement")} for c in channels], labels
 
 
 def mixture_hash(channels, labels) -> str:

@@ -1,6 +1,8 @@
 """The channels of an import (bpy glue): a multi-component file's components, more grids of one VDB file, more
-files of the same shape. Every channel is read (through the data cache) and their shapes checked before the
-importer makes anything, so channels of different shapes are an error that creates nothing."""
+files of the same shape. Every channel is read (through the data cache) and their shapes and placements
+(index-to-world transforms) checked before the importer makes anything, so channels of different shapes or places
+are an error that creates nothing. Grids of one VDB file that share a transform are read onto the union of their
+active boxes (``io.vdb.shared_box``), so they always fit."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ from pathlib import Path
 
 import bpy
 
+from ..core.channels import check_channels
 from ..io import formats, sequence_frames
 from ..io.errors import VolumeReadError
 from . import session
@@ -35,7 +38,7 @@ def _component_specs(name: str, volume, **spec) -> list:
 
 
 def _grid_specs(read_path, grids, read) -> tuple:
-    specs, arrays = [], []
+    specs, arrays, placements = [], [], []
     for grid in grids:
         options, _settings = read["options_for"](read_path, grid=grid, nonfinite=read["nonfinite"],
                                               memory_budget_bytes=read["memory_budget_bytes"],
@@ -43,11 +46,12 @@ def _grid_specs(read_path, grids, read) -> tuple:
         _key, volume = session.current().resources.data_cache.get(read_path, options)
         specs.append(ChannelSpec(grid, read_options=options))
         arrays.append(volume.array)
-    return specs, arrays
+        placements.append(volume.index_to_object)
+    return specs, arrays, placements
 
 
 def _file_specs(files, read) -> tuple:
-    specs, arrays = [], []
+    specs, arrays, placements = [], [], []
     for given in files:
         abs_path = bpy.path.abspath(str(given))
         read_path = abs_path if read["frame"] is None else sequence_frames.frame_file(abs_path, *read["frame"])
@@ -59,7 +63,8 @@ def _file_specs(files, read) -> tuple:
         stored = read["stored"](abs_path, read["relative_path"])
         specs += _component_specs(Path(abs_path).name, volume, source_path=stored, read_options=options)
         arrays += list(volume.all_channels)
-    return specs, arrays
+        placements += [volume.index_to_object] * len(volume.all_channels)
+    return specs, arrays, placements
 
 
 def channel_specs(read_path, volume, channel_files=(), channel_grids=(), read=None) -> list:
@@ -71,10 +76,13 @@ def channel_specs(read_path, volume, channel_files=(), channel_grids=(), read=No
     grids = [g for g in channel_grids if g]
     first_name = grids[0] if grids else Path(read_path).name
     specs, arrays = _component_specs(first_name, volume), list(volume.all_channels)
+    placements = [volume.index_to_object] * len(arrays)
     if grids[1:] or channel_files:
-        for more_specs, more_arrays in (_grid_specs(read_path, grids[1:], read), _file_specs(channel_files, read)):
-            specs += more_specs
-            arrays += more_arrays
+        for more in (_grid_specs(read_path, grids[1:], read), _file_specs(channel_files, read)):
+            specs += more[0]
+            arrays += more[1]
+            placements += more[2]
+    check_channels(arrays, [s.name for s in specs], placements)  # shapes and placements (one rule for all)
     return checked_specs(specs, arrays)
 
 

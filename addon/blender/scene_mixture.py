@@ -68,7 +68,7 @@ def _owner(obj, index: int) -> str:
 
 
 def _channel_array(sv, index: int, channel):
-    """``(array, data key)`` of a channel entry (``None``: the object's own volume)."""
+    """``(array, data key, index_to_object)`` of a channel entry (``None``: the object's own volume)."""
     if channel is None or not (channel.source_path or channel.read_options):
         key, volume = sv.key, sv.volume  # the object's own file, read already
     else:
@@ -81,7 +81,7 @@ def _channel_array(sv, index: int, channel):
     if component >= len(parts):
         raise SceneVolumeError(f"{_owner(sv.obj, index)}: component {component + 1} asked for, but its file has "
                                f"{len(parts)}; set the channel's Component to 0 .. {len(parts) - 1}")
-    return parts[component], (key if component == 0 else (key, "component", component))
+    return parts[component], (key if component == 0 else (key, "component", component)), volume.index_to_object
 
 
 def _channel_tf(sv, index: int, channel, array, key):
@@ -125,22 +125,23 @@ def resolve_mixture(sv, warnings=None) -> ObjectMixture:
     if label_index is not None and label_index >= len(entries):
         raise SceneVolumeError(f"{sv.obj.name}: Label Channel is {label_index + 1}, but the object has "
                                f"{len(entries)} channel(s); choose one of them")
-    out, names, arrays = ObjectMixture([]), [], []
+    out, names, arrays, placements = ObjectMixture([]), [], [], []
     for index, entry in enumerate(entries):
         if entry is not None and not entry.visible:
             continue
         if label_index is not None and index != label_index and not m.label_over_scalar:
             continue
-        array, key = _channel_array(sv, index, entry)
+        array, key, placement = _channel_array(sv, index, entry)
         names.append(entry.name if entry is not None and entry.name else _owner(sv.obj, index))
         arrays.append(array)
+        placements.append(placement)
         if index == label_index:
             out.labels, out.label_key = _labels(sv, array, key, warnings), key
         else:
             out.channels.append(ResolvedChannel(names[-1], array, key, _channel_tf(sv, index, entry, array, key)))
     try:
         if arrays:
-            check_channels(arrays, names)
+            check_channels(arrays, names, placements)  # a file moved or rescaled would be drawn at the wrong place
     except ChannelError as exc:
         raise SceneVolumeError(f"{sv.obj.name}: {exc}; give every channel a file of the same grid") from exc
     return out

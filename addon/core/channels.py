@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MAX_CHANNELS", "ChannelError", "check_channels", "mix", "mixture_classify", "additive_colour"]
+__all__ = ["MAX_CHANNELS", "ChannelError", "check_channels", "same_placement", "placement_text", "mix",
+           "mixture_classify", "additive_colour"]
 
 #: Channels one object holds (the shader's channel samplers: volume_tx and channel1_tx .. channel3_tx).
 MAX_CHANNELS = 4
@@ -24,8 +25,55 @@ class ChannelError(ValueError):
     """Channels that cannot be one object: too many, none, or grids of different shapes."""
 
 
-def check_channels(arrays, names=None) -> tuple:
-    """The channels as a tuple of 3D arrays of one shape, or a ``ChannelError`` saying what differs.
+#: Largest difference, in voxels, between two index-to-world matrices that still place voxels the same.
+PLACEMENT_TOLERANCE_VOXELS = 1e-5
+
+
+def same_placement(a, b) -> bool:
+    """Whether two 4x4 index-to-world matrices put every voxel of a grid at the same place: their columns (the
+    voxel's edges and the origin) agree to ``PLACEMENT_TOLERANCE_VOXELS`` of the largest voxel edge.
+
+    >>> two = np.diag([2.0, 2, 2, 1])
+    >>> same_placement(two, two + 1e-9), same_placement(np.eye(4), two)
+    (True, False)
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    edge = max(np.linalg.norm(a[:3, :3], axis=0).max(), np.linalg.norm(b[:3, :3], axis=0).max())
+    return bool(np.abs(a[:3] - b[:3]).max() <= PLACEMENT_TOLERANCE_VOXELS * max(edge, 1e-300))
+
+
+def placement_text(matrix) -> str:
+    """A placement in words: voxel size, where voxel (0, 0, 0) is and, when turned, the axes' directions.
+
+    >>> placement_text(np.diag([3.0, 3, 3, 1]) + np.pad([[500.0], [0], [0]], ((0, 1), (3, 0))))
+    'voxels 3 x 3 x 3 with voxel (0, 0, 0) at (500, 0, 0)'
+    """
+    m = np.asarray(matrix, dtype=np.float64)
+    size = np.linalg.norm(m[:3, :3], axis=0)
+    origin = ", ".join(f"{v:.6g}" for v in m[:3, 3])
+    text = f"voxels {' x '.join(f'{v:.6g}' for v in size)} with voxel (0, 0, 0) at ({origin})"
+    axes = m[:3, :3] / np.where(size > 0, size, 1.0)
+    if not np.allclose(axes, np.eye(3), atol=1e-9):
+        text += ", axes " + " ".join("(" + ", ".join(f"{v:.4g}" for v in col) + ")" for col in axes.T)
+    return text
+
+
+def _placement_misfit(names, placements) -> str:
+    """``'one placement: A has ..., B has ...; resample ...'`` for the first channel placed unlike the first, or ''."""
+    placements = [np.asarray(p, dtype=np.float64) for p in placements]
+    for name, placement in zip(names[1:], placements[1:], strict=True):
+        if not same_placement(placements[0], placement):
+            return (f"one placement: {names[0]} has {placement_text(placements[0])}, {name} has "
+                    f"{placement_text(placement)}; resample them onto one grid (same voxel size, origin and axes) "
+                    "first")
+    return ""
+
+
+def check_channels(arrays, names=None, placements=None) -> tuple:
+    """The channels as a tuple of 3D arrays of one shape, or a ``ChannelError`` saying what differs. With
+    ``placements`` (each channel's 4x4 index-to-world matrix) they must also sit at one place
+    (:func:`same_placement`): channels are drawn voxel by voxel on one grid, so a moved or rescaled one would be
+    drawn at the wrong place.
 
     >>> try:
     ...     check_channels([np.zeros((2, 3, 4)), np.zeros((2, 3, 5))], ["a.nrrd", "b.nrrd"])
@@ -44,10 +92,15 @@ def check_channels(arrays, names=None) -> tuple:
         if a.ndim != 3 or min(a.shape) < 1:
             raise ChannelError(f"{name} is not a 3D volume (shape {a.shape})")
     shapes = {a.shape for a in arrays}
+    shape_text = ""
     if len(shapes) > 1:
         parts = [f"{n} is {' x '.join(map(str, a.shape[::-1]))}" for n, a in zip(names, arrays, strict=True)]
         parts[0] += " voxels (x y z)"
-        raise ChannelError(f"channels must have one shape: {', '.join(parts)}")
+        shape_text = f"channels must have one shape: {', '.join(parts)}"
+    placed = _placement_misfit(names, placements) if placements is not None else ""
+    if shape_text or placed:
+        raise ChannelError("; nor ".join(t for t in (shape_text, placed) if t) if shape_text else
+                           f"channels must have {placed}")
     return arrays
 
 

@@ -1,7 +1,11 @@
 """OpenVDB volumes through the OpenVDB Python module that Blender bundles.
 
-Only the active voxels' bounding box is made dense, so a sparse smoke grid costs its box, not its index range.
-Values outside that box are the grid's *background* (``metadata['background']``).
+Only the active voxels' bounding box is made dense, so a sparse smoke grid costs its box, not its index range: the
+union of the active boxes of the file's readable grids that share the grid's index-to-world transform
+(:func:`shared_box`), so that a simulation's grids (density, temperature ...) come out on one voxel grid and can
+be channels of one object. Values outside a grid's active voxels are its *background* (``metadata['background']``).
+Boxes past index +-2^30 are copied layer by layer (OpenVDB's threaded copy overflows there); boxes within 8192 of
+OpenVDB's int32 index limits are refused.
 
 Grid choice: ``grid=None`` takes the grid named ``density``; otherwise the first float or double grid in the
 order ``openvdb.readAllGridMetadata`` lists them (alphabetical by name in OpenVDB 13); otherwise the first other
@@ -62,6 +66,14 @@ _FLOAT_TYPES = ("float", "double")
 # Bytes of one extraction slab: small against the volume and cache-friendly for the transposing copy, yet large
 # enough that per-call overhead does not matter (measured on 256^3 float: 4 MiB slabs 2x faster than 64 MiB).
 _SLAB_BYTES = 4 * 1024 * 1024
+# Index boxes copyToArray copies safely. OpenVDB splits a box that is more than one voxel thick on every axis for
+# its threads at the int32 midpoint (min + max) / 2, which overflows (and segfaults) once a coordinate reaches
+# 2^30 or falls below -2^30 (measured on OpenVDB 13: a 3^3 box at x = 2^30 crashes, one at 2^30 - 1 does not). A
+# box one voxel thick is never split, so such grids are copied layer by layer (serially) instead; that stays safe
+# until the node loops' own "node end + 1" overflows next to the int32 limits, so boxes within _SERIAL_LIMIT of
+# them are refused.
+_THREADED_MIN, _THREADED_MAX = -(2**30), 2**30 - 1
+_SERIAL_LIMIT = 2**31 - 2 * 4096
 
 
 def import_openvdb():
@@ -132,6 +144,7 @@ class GridInfo:
     bbox_max: tuple | None
     voxel_size: tuple
     supported: bool
+    index_to_world: tuple | None = None  # 4x4 rows of a linear transform's index-to-world matrix, else None
 
     @property
     def dense_shape_xyz(self) -> tuple | None:
@@ -309,6 +322,10 @@ def list_grids(path) -> list[GridInfo]:
         count = grid.metadata.get("file_voxel_count")
         if count is None:
             count = grid.activeVoxelCount()
+        try:
+            matrix = tuple(map(tuple, _affine(grid.transform).tolist())) if grid.transform.isLinear else None
+        except VolumeReadError:
+            matrix = None
         infos.append(
             GridInfo(
                 name=grid.name,
@@ -319,6 +336,7 @@ def list_grids(path) -> list[GridInfo]:
                 bbox_max=hi,
                 voxel_size=tuple(float(v) for v in grid.transform.voxelSize()),
                 supported=value_type in _VALUE_TYPES,
+                index_to_world=matrix,
             )
         )
     return infos
@@ -379,6 +397,43 @@ def _gib(nbytes: float) -> str:
     return f"{nbytes / 1024**3:.2f} GiB" if nbytes >= 1024**3 else f"{nbytes / 1024**2:.1f} MiB"
 
 
+def _grid_box(path: Path, info: GridInfo):
+    """``(lo, hi)`` of a grid's active voxels (the file's stats, else the grid read), ``None`` when empty."""
+    if info.bbox_min is not None:
+        return info.bbox_min, info.bbox_max
+    if not info.active_voxel_count:
+        return None
+    try:
+        grid = import_openvdb().read(str(path), info.name)
+    except Exception as err:
+        raise _corrupt(path, err) from err
+    if grid.activeVoxelCount() == 0:
+        return None
+    return tuple(tuple(int(v) for v in corner) for corner in grid.evalActiveVoxelBoundingBox())
+
+
+def shared_box(path, infos: list[GridInfo], info: GridInfo, own_box):
+    """The dense box :func:`read_vdb` reads ``info`` over: the union of ``own_box`` and the active boxes of the
+    file's other readable grids whose index-to-world transform is the same (``core.channels.same_placement``),
+    so that every grid of a simulation is read onto one voxel grid and they can be channels of one object."""
+    from ..core.channels import same_placement
+
+    lo, hi = (list(c) for c in own_box)
+    if info.index_to_world is None:
+        return tuple(lo), tuple(hi)
+    for other in infos:
+        if other.name == info.name or not other.supported or other.index_to_world is None:
+            continue
+        if not same_placement(np.array(other.index_to_world), np.array(info.index_to_world)):
+            continue
+        box = _grid_box(Path(path), other)
+        if box is None:
+            continue
+        lo = [min(a, b) for a, b in zip(lo, box[0], strict=True)]
+        hi = [max(a, b) for a, b in zip(hi, box[1], strict=True)]
+    return tuple(lo), tuple(hi)
+
+
 def read_vdb(
     path,
     grid: str | None = None,
@@ -427,7 +482,8 @@ def read_vdb(
     >>> os.remove(name)
     """
     path = Path(path)
-    info = _choose(path, list_grids(path), grid)
+    infos = list_grids(path)
+    info = _choose(path, infos, grid)
     openvdb = import_openvdb()
     try:
         vdb_grid = openvdb.read(str(path), info.name)
@@ -435,7 +491,8 @@ def read_vdb(
         raise _corrupt(path, err) from err
     if vdb_grid.activeVoxelCount() == 0:
         raise VolumeReadError(f"{path}: grid {info.name!r} is empty (no active voxels); choose another grid")
-    lo, hi = (tuple(int(v) for v in corner) for corner in vdb_grid.evalActiveVoxelBoundingBox())
+    own_lo, own_hi = (tuple(int(v) for v in corner) for corner in vdb_grid.evalActiveVoxelBoundingBox())
+    lo, hi = shared_box(path, infos, info, (own_lo, own_hi))
     transform = vdb_grid.transform
     if not transform.isLinear:
         raise VolumeReadError(
@@ -464,6 +521,14 @@ def read_vdb(
         factor = 2
         while math.prod(-(-n // factor) for n in shape_xyz) * out_itemsize > memory_budget_bytes:
             factor += 1
+    padded_hi = tuple(a + -(-n // factor) * factor - 1 for a, n in zip(lo, shape_xyz, strict=True))
+    if min(lo) < -_SERIAL_LIMIT or max(padded_hi) > _SERIAL_LIMIT:
+        raise VolumeReadError(
+            f"{path}: grid {info.name!r} has its active voxels at index {lo} .. {hi}, too close to OpenVDB's "
+            f"index limit of +-2^31 to be copied safely (VolRay reads boxes within +-{_SERIAL_LIMIT}); re-centre "
+            "the grid's index space near 0 (move the voxels and add the offset to the grid's transform) and save "
+            "it again"
+        )
     array = _extract(vdb_grid, lo, shape_xyz, factor, copy_dtype, components, out_dtype)
 
     # Index (I, J, K) of the result is grid voxel lo + f * I + (f - 1) / 2: the centre of its block.
@@ -491,6 +556,8 @@ def read_vdb(
             "downsample": factor,
             "bbox_min": lo,
             "bbox_max": hi,
+            "active_bbox_min": own_lo,
+            "active_bbox_max": own_hi,
             "dense_bytes_full": int(full_bytes),
         },
     )
@@ -505,10 +572,17 @@ def _extract(vdb_grid, lo, shape_xyz, factor, copy_dtype, components, out_dtype)
     layers = max(factor, (_SLAB_BYTES // per_layer) // factor * factor)
     component_shape = (3,) if components == 3 else ()
     buffer = np.empty((layers, ny, nz, *component_shape), dtype=copy_dtype)
+    # Outside the threaded range (see _THREADED_MIN), copy one i-layer at a time: a 1-voxel-thick box is not split.
+    top = max(a + n - 1 for a, n in zip(lo, (nx, ny, nz), strict=True))
+    threaded = min(lo) >= _THREADED_MIN and top <= _THREADED_MAX
     for start in range(0, nx, layers):
         count = min(layers, nx - start)
         slab = buffer[:count]  # a leading slice of a C array is still C-contiguous, as copyToArray needs
-        vdb_grid.copyToArray(slab, ijk=(lo[0] + start, lo[1], lo[2]))
+        if threaded:
+            vdb_grid.copyToArray(slab, ijk=(lo[0] + start, lo[1], lo[2]))
+        else:
+            for layer in range(count):
+                vdb_grid.copyToArray(slab[layer : layer + 1], ijk=(lo[0] + start + layer, lo[1], lo[2]))
         if components == 3:
             slab = np.sqrt(np.einsum("ijkc,ijkc->ijk", slab, slab, dtype=np.float64))
         elif copy_dtype is np.bool_:

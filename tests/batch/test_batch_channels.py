@@ -146,3 +146,76 @@ def test_labels_over_a_scalar_channel_gpu_and_reference_agree(files, tmp_path):
     for ch in "RGBA":
         err = np.abs(gpu[ch] - ref[ch])
         assert err.max() < 0.1 and err.mean() < 0.005, (ch, err.max(), err.mean())
+
+
+def _sim_vdb(folder, name, temperature_ijk=(0, 0, 0), temperature_voxel=None):
+    """A simulation's density (24^3, all active) and temperature (zero where s <= 0.2: a 20^3 active box)."""
+    from volray.addon.io.vdb import import_openvdb
+
+    vdb = import_openvdb()
+    s = np.zeros((24, 24, 24), np.float32)  # [i, j, k]
+    s[2:22, 2:22, 2:22] = np.linspace(0.3, 1.0, 20 ** 3, dtype=np.float32).reshape(20, 20, 20)
+    density = vdb.FloatGrid()
+    density.name = "density"
+    density.copyFromArray(s + 0.5)
+    temperature = vdb.FloatGrid()
+    temperature.name = "temperature"
+    temperature.copyFromArray(np.where(s > 0.2, s * 100.0, 0.0).astype(np.float32), ijk=temperature_ijk)
+    if temperature_voxel is not None:
+        temperature.transform = vdb.createLinearTransform(temperature_voxel)
+    path = folder / name
+    vdb.write(str(path), [density, temperature])
+    return path, s
+
+
+def test_vdb_grids_with_different_active_boxes_are_channels_in_place(tmp_path):
+    from volray.addon.io.formats import read_volume
+
+    path, s = _sim_vdb(tmp_path, "sim2.vdb")
+    job = plan_job(batch_args.parse_args([str(path), "--channels", "temperature", "--out", str(tmp_path / "f.exr")]))
+    assert [c["name"] for c in job.channels] == ["sim2.vdb", "temperature"]
+    density = read_volume(path, **job.read_options)
+    temperature = read_volume(path, **job.channels[1]["options"])
+    assert density.array.shape == temperature.array.shape == (24, 24, 24)
+    np.testing.assert_array_equal(temperature.index_to_object, density.index_to_object)
+    expected = np.where(s > 0.2, s * 100.0, 0.0).astype(np.float32).transpose(2, 1, 0)  # [k, j, i]
+    np.testing.assert_array_equal(temperature.array, expected)
+    np.testing.assert_array_equal(density.array, (s + 0.5).transpose(2, 1, 0))
+
+
+def test_vdb_grids_of_one_transform_at_other_indices_keep_their_places(tmp_path):
+    from volray.addon.io.formats import read_volume
+
+    path, s = _sim_vdb(tmp_path, "moved.vdb", temperature_ijk=(100, 0, 0))
+    job = plan_job(batch_args.parse_args([str(path), "--channels", "temperature", "--out", str(tmp_path / "f.exr")]))
+    density = read_volume(path, **job.read_options)
+    temperature = read_volume(path, **job.channels[1]["options"])
+    assert density.array.shape == temperature.array.shape == (24, 24, 122)  # the union: x 0 .. 121 (100 + 2 + 19)
+    np.testing.assert_array_equal(temperature.index_to_object, density.index_to_object)
+    np.testing.assert_array_equal(density.array[:, :, :24], (s + 0.5).transpose(2, 1, 0))
+    assert not density.array[:, :, 24:].any() and not temperature.array[:, :, :100].any()
+    expected = np.where(s > 0.2, s * 100.0, 0.0).astype(np.float32).transpose(2, 1, 0)
+    np.testing.assert_array_equal(temperature.array[:, :, 100:], expected[:, :, :22])
+
+
+def test_vdb_grid_of_another_transform_is_refused_naming_both(tmp_path):
+    path, _s = _sim_vdb(tmp_path, "scaled.vdb", temperature_voxel=2.0)
+    with pytest.raises(BatchUsageError, match=r"one placement: scaled.vdb has voxels 1 x 1 x 1 with voxel \(0, 0, 0\) "
+                                              r"at \(0, 0, 0\), temperature has voxels 2 x 2 x 2"):
+        plan_job(batch_args.parse_args([str(path), "--channels", "temperature", "--out", str(tmp_path / "f.exr")]))
+    result = cli(path, "--channels", "temperature", "--size", "16x16", "--out", tmp_path / "g.exr")
+    assert result.returncode == 2 and "one placement" in result.stderr
+    assert not (tmp_path / "g.exr").exists()
+
+
+@pytest.mark.parametrize("header", ["spacings: 3 3 3\n",
+                                    "space dimension: 3\nspace directions: (3,0,0) (0,3,0) (0,0,3)\n"
+                                    "space origin: (500,0,0)\n",
+                                    "space dimension: 3\nspace directions: (1,0,0) (0,1,0) (0,0,1)\n"
+                                    "space origin: (500,0,0)\n"])
+def test_channel_files_of_another_spacing_or_origin_are_refused(files, tmp_path, header):
+    moved = tmp_path / "ct_moved.nhdr"
+    moved.write_text(files["b"].read_text().replace("endian:", header + "endian:").replace(
+        "data file: b.raw", f"data file: {files['b'].parent / 'b.raw'}"))
+    with pytest.raises(BatchUsageError, match=r"one placement: a.nhdr has voxels 1 x 1 x 1 .*, ct_moved.nhdr has"):
+        plan_job(batch_args.parse_args([str(files["a"]), "--channels", str(moved), "--out", str(tmp_path / "f.exr")]))

@@ -338,3 +338,30 @@ def test_panel_operators_edit_the_channel_list_and_the_label_table(volray, tmp_p
     mixture_panel.draw_label_map(Layout(drawn), obj.volray)
     props = [what for kind, what in drawn if kind == "prop"]
     assert {"source_path", "tf_tree", "window_min", "label_map", "label_boundary", "colour", "opacity"} <= set(props)
+
+
+def test_vdb_grids_of_other_active_boxes_import_in_place_and_other_transforms_are_refused(volray, tmp_path):
+    import reader_samples as rs
+
+    vdb = rs.openvdb_or_skip()
+    from volray.addon.blender.importer import import_volume
+    from volray.addon.core.channels import ChannelError
+
+    s = np.zeros((24, 24, 24), np.float32)
+    s[2:22, 2:22, 2:22] = 1.0
+    grids = []
+    for name, values in (("density", s + 0.5), ("temperature", s * 300.0)):
+        grid = vdb.FloatGrid()
+        grid.name = name
+        grid.copyFromArray(values)
+        grids.append(grid)
+    vdb.write(str(tmp_path / "sim2.vdb"), grids)
+    obj = import_volume(str(tmp_path / "sim2.vdb"), channel_grids=["density", "temperature"])
+    assert [ch.name for ch in obj.volray.mixture.channels] == ["density", "temperature"]
+    grids[1].transform = vdb.createLinearTransform(2.0)
+    vdb.write(str(tmp_path / "scaled.vdb"), grids)
+    before = len(bpy.data.objects)
+    with pytest.raises(ChannelError, match=r"one placement: density has voxels 1 x 1 x 1 .* temperature has voxels "
+                                           r"2 x 2 x 2"):
+        import_volume(str(tmp_path / "scaled.vdb"), channel_grids=["density", "temperature"])
+    assert len(bpy.data.objects) == before

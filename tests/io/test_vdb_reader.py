@@ -283,3 +283,61 @@ def test_corrupt_grid_header_is_caught_before_openvdb(tmp_path, openvdb):
     path.write_bytes(bytes(data))
     with pytest.raises(VolumeReadError, match="grid 0 metadata count 2147483647"):
         vdb_reader.read_vdb(path)
+
+
+# A child process reads the grid: OpenVDB's copyToArray segfaults on boxes past index +-2^30, which must not take
+# the test run down with it.
+_FAR_READER = """
+import json, sys
+import numpy as np
+import tools
+from volray.addon.io import vdb
+from volray.addon.io.errors import VolumeReadError
+
+openvdb = vdb.import_openvdb()
+path, lo = sys.argv[1], tuple(int(v) for v in sys.argv[2].split(","))
+values = (np.arange(24 * 20 * 16, dtype=np.float32).reshape(24, 20, 16) + 1)  # [i, j, k]
+grid = openvdb.FloatGrid(); grid.name = "density"; grid.copyFromArray(values, ijk=lo)
+grid.transform = openvdb.createLinearTransform(0.5)
+openvdb.write(path, grid)
+try:
+    vol = vdb.read_vdb(path)
+    small = vdb.read_vdb(path, downsample=True, memory_budget_bytes=8000)
+except VolumeReadError as err:
+    print(json.dumps({"error": str(err)}))
+else:
+    print(json.dumps({"same": bool(np.array_equal(vol.array, values.transpose(2, 1, 0))),
+                      "corner": (vol.index_to_object @ [0, 0, 0, 1])[:3].tolist(),
+                      "small": [small.metadata["downsample"], list(small.array.shape),
+                                float(small.array[0, 0, 0]), (small.index_to_object @ [0, 0, 0, 1])[:3].tolist()]}))
+"""
+
+
+def _read_far(tmp_path, lo):
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _FAR_READER, str(tmp_path / "far.vdb"), ",".join(map(str, lo))],
+                         capture_output=True, text=True, cwd=_root(), timeout=300)
+    assert out.returncode == 0, f"the reader died (exit status {out.returncode}): {out.stderr[-2000:]}"
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("lo", [(2**30, 5, -7), (3, -(2**30) - 48, 2**30 - 10), (2**31 - 2**14, 0, -(2**31) + 2**14)])
+def test_grid_far_from_the_index_origin_is_read_in_place(tmp_path, openvdb, lo):
+    got = _read_far(tmp_path, lo)
+    assert got.get("same") is True, got
+    np.testing.assert_array_equal(got["corner"], np.array(lo, dtype=np.float64) * 0.5)  # exact: 0.5 * int
+    factor, shape, first, corner = got["small"]
+    assert factor == 2 and shape == [8, 10, 12]
+    expected_first = np.mean([1 + k + 16 * j + 320 * i for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    assert first == pytest.approx(expected_first)
+    np.testing.assert_allclose(corner, (np.array(lo) + 0.5) * 0.5, rtol=0, atol=1e-6)
+
+
+def test_grid_at_the_index_limit_is_refused_with_what_to_do(tmp_path, openvdb):
+    got = _read_far(tmp_path, (2**31 - 100, 0, 0))
+    message = got.get("error", "")
+    assert "far.vdb" in message and "'density'" in message and "(2147483548, 0, 0) .. (2147483571, 19, 15)" in message
+    assert "re-centre the grid's index space" in message
