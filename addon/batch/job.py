@@ -325,7 +325,7 @@ def plan_job(args) -> BatchJob:
     """
     from ..io.errors import VolumeReadError
     from ..io.formats import read_volume
-    from ..io.loaded import reading_notes
+    from ..io.loaded import TIME_POINT_NOTE, reading_notes
 
     problem = output_folder_problem(args.out)
     if problem:  # before the data is read: a wrong --out should not cost a read of a large volume
@@ -374,7 +374,9 @@ def plan_job(args) -> BatchJob:
     return BatchJob(
         volume=str(first),
         read_options=options, sequence=sequence, tf_json=tf_text, tf_hash=tf_hash, channels=channels, labels=labels,
-        notes=[f"{first.name}: {text}" for _level, text in reading_notes(volume.metadata, "--nonfinite")]
+        notes=[f"{first.name}: {text}" for _level, text in reading_notes(volume.metadata, "--nonfinite")
+               if not (time_points > 1 and text.endswith(TIME_POINT_NOTE))]  # every time point is a frame here
+        + ([f"{first.name}: {time_points} time points, time point k at frame k + 1"] if time_points > 1 else [])
         + ([f"{first.name}: grid {volume.metadata.get('grid')!r} is a level set (values negated, inside positive): "
             + ("drawn as its zero isosurface; --mode composite integrates it instead" if mode == "iso" else
                f"rendered in {mode} mode as asked")] if level_set else []),

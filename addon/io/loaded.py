@@ -13,7 +13,12 @@ import numpy as np
 
 from ..core.volume import VolumeData
 
-__all__ = ["LoadedVolume", "channel_notes", "reading_notes", "split_channels"]
+__all__ = ["LoadedVolume", "TIME_POINT_NOTE", "channel_notes", "reading_notes", "split_channels"]
+
+
+#: How a reader's note on the time point it read ends (NIfTI, TIFF), so that a caller showing every time point as
+#: a frame (the batch) can leave it out.
+TIME_POINT_NOTE = "(read option time_index)"
 
 
 @dataclass

@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import VolumeReadError
 from .libraries import require, rescaled
-from .loaded import LoadedVolume, channel_notes, split_channels
+from .loaded import TIME_POINT_NOTE, LoadedVolume, channel_notes, split_channels
 
 __all__ = ["read_nifti"]
 
@@ -168,7 +168,7 @@ def read_nifti(path, *, time_index: int = 0, mmap: bool = True) -> LoadedVolume:
     files = getattr(image, "file_map", {})
     if "image" in files and files["image"].filename and Path(files["image"].filename) != path:
         metadata["data_file"] = str(files["image"].filename)  # a pair's .img: the data cache watches it too
-    notes = (f"4D file: time point {time_index} of {times} (read option time_index)",) if times > 1 else ()
+    notes = (f"4D file: time point {time_index} of {times} {TIME_POINT_NOTE}",) if times > 1 else ()
     notes += channel_notes(parts).get("notes", ())
     if notes:
         metadata["notes"] = notes

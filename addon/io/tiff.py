@@ -34,7 +34,7 @@ import numpy as np
 
 from .errors import VolumeReadError
 from .libraries import length_in, require, volume_array
-from .loaded import LoadedVolume, channel_notes, split_channels
+from .loaded import TIME_POINT_NOTE, LoadedVolume, channel_notes, split_channels
 from .sequence import find_sequence
 
 __all__ = ["TIFF_SUFFIXES", "is_single_image", "read_tiff", "stack_files", "stack_names"]
@@ -169,7 +169,7 @@ def _selection(axes: str, shape: tuple, time_index: int, name: str) -> tuple[tup
                                       f"(0-{size - 1})")
             index.append(time_index)
             if size > 1:
-                notes.append(f"{size} time points: showing time point {time_index} (read option time_index)")
+                notes.append(f"{size} time points: showing time point {time_index} {TIME_POINT_NOTE}")
         else:
             index.append(0)
             if size > 1:

@@ -560,3 +560,19 @@ def test_half_exr_clamps_values_beyond_half_and_says_so(tmp_path):
     channels, _ = read_exr(path)
     assert channels["R"].dtype == np.float16 and float(channels["R"].max()) == 65504.0
     assert float(channels["G"].min()) == -65504.0 and np.all(np.isfinite(channels["R"]))
+
+
+def test_a_4d_file_rendered_as_frames_is_not_logged_as_one_time_point(tmp_path):
+    """The log said '4D file: time point 0 of 3' while every time point was rendered as a frame."""
+    import nibabel
+
+    from volray.addon.batch.job import plan_job
+
+    path = tmp_path / "t.nii"
+    nibabel.save(nibabel.Nifti1Image(np.arange(4 * 5 * 6 * 3, dtype=np.float32).reshape(4, 5, 6, 3), np.eye(4)), path)
+    job = plan_job(batch_args.parse_args([str(path), "--out", str(tmp_path / "f_####.exr")]))
+    assert job.frames == [1, 2, 3]
+    assert not any("time point 0 of 3" in n for n in job.notes)
+    assert any("3 time points, time point k at frame k + 1" in n for n in job.notes)
+    one = plan_job(batch_args.parse_args([str(path), "--time-index", "1"]))
+    assert any("time point 1 of 3" in n for n in one.notes)
