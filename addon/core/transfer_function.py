@@ -277,6 +277,9 @@ class TransferFunction:
         lo, hi = (_finite(x, f"domain[{i}]") for i, x in enumerate(domain))
         if hi < lo:
             raise TransferFunctionError(f"domain must have hi >= lo, got ({lo!r}, {hi!r})")
+        if not math.isfinite(hi - lo):  # (v - lo) / (hi - lo) would be 0 for every value: a blank image
+            raise TransferFunctionError(f"domain ({lo!r}, {hi!r}) is wider than a float64 can hold (hi - lo "
+                                        "overflows); narrow it")
         return lo, hi
 
     def _checked_colormap(self):

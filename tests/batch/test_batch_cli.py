@@ -576,3 +576,5 @@ def test_a_4d_file_rendered_as_frames_is_not_logged_as_one_time_point(tmp_path):
     assert any("3 time points, time point k at frame k + 1" in n for n in job.notes)
     one = plan_job(batch_args.parse_args([str(path), "--time-index", "1"]))
     assert any("time point 1 of 3" in n for n in one.notes)
+    cli(path, "--size", "8x8", "--frames", "2-3", "--out", tmp_path / "f_####.exr")
+    assert [read_exr(tmp_path / f"f_000{k}.exr")[1]["volray.time_index"] for k in (2, 3)] == ["1", "2"]

@@ -479,3 +479,9 @@ def test_a_colour_beyond_float32_is_blamed_on_the_colour_not_on_ref_length():
     tf = TransferFunction(color_points=((0.0, 1e39, 0.0, 0.0),), opacity_points=((0.0, 0.5),))
     with pytest.raises(TransferFunctionError, match="a colour overflows float32"):
         tf.bake(size=8)
+
+
+def test_a_window_wider_than_float64_is_refused_not_rendered_blank():
+    with pytest.raises(TransferFunctionError, match="wider than a float64 can hold"):
+        TransferFunction(domain=(-1e308, 1e308))
+    assert TransferFunction(domain=(-1e307, 1e307)).domain == (-1e307, 1e307)
