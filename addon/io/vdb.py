@@ -412,17 +412,26 @@ def _grid_box(path: Path, info: GridInfo):
     return tuple(tuple(int(v) for v in corner) for corner in grid.evalActiveVoxelBoundingBox())
 
 
+def _shares_box(info: GridInfo) -> bool:
+    """Whether a grid's active box joins its siblings' (``shared_box``): scalar fields of a simulation (density,
+    heat, flame, temperature), not its vector fields (velocity, often active over the whole domain) nor level
+    sets (a narrow band around other geometry), which would make every scalar grid's dense box, memory and
+    downsample factor larger for nothing."""
+    return info.supported and "vec" not in info.value_type and info.grid_class != "level set"
+
+
 def shared_box(path, infos: list[GridInfo], info: GridInfo, own_box):
     """The dense box :func:`read_vdb` reads ``info`` over: the union of ``own_box`` and the active boxes of the
-    file's other readable grids whose index-to-world transform is the same (``core.channels.same_placement``),
-    so that every grid of a simulation is read onto one voxel grid and they can be channels of one object."""
+    file's other scalar grids (``_shares_box``) whose index-to-world transform is the same
+    (``core.channels.same_placement``), so that the scalar grids of a simulation are read onto one voxel grid and
+    can be channels of one object."""
     from ..core.channels import same_placement
 
     lo, hi = (list(c) for c in own_box)
-    if info.index_to_world is None:
+    if info.index_to_world is None or not _shares_box(info):
         return tuple(lo), tuple(hi)
     for other in infos:
-        if other.name == info.name or not other.supported or other.index_to_world is None:
+        if other.name == info.name or not _shares_box(other) or other.index_to_world is None:
             continue
         if not same_placement(np.array(other.index_to_world), np.array(info.index_to_world)):
             continue

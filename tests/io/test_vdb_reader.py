@@ -341,3 +341,22 @@ def test_grid_at_the_index_limit_is_refused_with_what_to_do(tmp_path, openvdb):
     message = got.get("error", "")
     assert "far.vdb" in message and "'density'" in message and "(2147483548, 0, 0) .. (2147483571, 19, 15)" in message
     assert "re-centre the grid's index space" in message
+
+
+def test_scalar_grids_share_their_box_but_a_wider_velocity_grid_does_not_grow_it(tmp_path, openvdb):
+    """Scalar grids of one transform are read over the union of their active boxes (channels of one grid); a
+    vector grid (velocity, active over the whole domain) or a level set does not join, so the density alone is not
+    read over the domain (memory, and the downsample factor a budget gives)."""
+    density, heat, velocity = openvdb.FloatGrid(), openvdb.FloatGrid(), openvdb.Vec3SGrid()
+    density.name, heat.name, velocity.name = "density", "heat", "vel"
+    density.copyFromArray(np.ones((4, 4, 4), np.float32), ijk=(10, 10, 10))
+    heat.copyFromArray(np.ones((2, 2, 2), np.float32), ijk=(20, 10, 10))
+    velocity.copyFromArray(np.ones((40, 40, 40, 3), np.float32), ijk=(0, 0, 0))
+    path = tmp_path / "sim.vdb"
+    openvdb.write(str(path), [density, heat, velocity])
+    vol = vdb_reader.read_vdb(path, grid="density")
+    assert vol.array.shape == (4, 4, 12)  # x from 10 to 21 (density and heat), y and z 10 .. 13: not velocity's 40^3
+    assert vol.array[:, :, :4].min() == 1.0 and vol.array[:, :, 4:].max() == 0.0  # density's own voxels, in place
+    hot = vdb_reader.read_vdb(path, grid="heat").array
+    assert hot.shape == (4, 4, 12) and hot[:2, :2, 10:].min() == 1.0 and hot.sum() == 8.0
+    assert vdb_reader.read_vdb(path, grid="vel").array.shape == (40, 40, 40)
