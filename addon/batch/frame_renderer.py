@@ -441,8 +441,7 @@ class FrameRenderer:
                                 else "chosen for max_error (step_voxels_used)"),
                 "max_error_methods": self.job.max_error_method if self.job.max_error else "",
                 "frame": frame, "source": Path(path).name,
-                "time_index": self.job.read_options_at(frame).get("time_index", "") if self.job.time_points > 1
-                else self.job.read_options.get("time_index", ""),  # which time point of a 4D file the frame shows
+                "time_index": self.job.read_options_at(frame).get("time_index", ""),  # a 4D file's time point
                 "isovalue": repr(self.job.isovalue) if self.job.mode == "iso" else "",
                 "evaluation": self.job.evaluation if self.job.mode in EVALUATED_MODES else "",
                 "camera": self.job.camera or f"from {Path(self.job.camera_from).name}",

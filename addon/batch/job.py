@@ -197,11 +197,10 @@ def _read_options(args, path: Path) -> dict:
         if args.grid:
             options["grid"] = args.grid
         try:
-            grid = vdb.choose_grid(path, vdb.list_grids(path), args.grid or None)
+            _info, extra, _implied = vdb.grid_reading(path, args.grid)  # a level set: read negated
         except (VolumeReadError, OSError) as exc:
             raise InputError(f"cannot read {path}: {exc}") from None
-        if grid.is_level_set:  # signed distances, negative inside: read negated, as the import does
-            options["negate"] = True
+        options.update(extra)
     for flag, name, what in (("--series", "series", "DICOM series"),
                              ("--time-index", "time_index", "NIfTI and TIFF files with time points")):
         value = getattr(args, name, None)
@@ -310,6 +309,22 @@ def _check_crop(crop, shape_zyx, outside=False) -> None:
                               f"coordinates -0.5 .. n - 0.5 on each axis)")
 
 
+def _log_notes(name: str, metadata: dict, time_points: int, mode: str) -> list:
+    """What reading the first frame did that the log should say (``io.loaded.reading_notes``), for a 4D file whose
+    time points are the frames without the reader's note on the one it read, and a level set's drawing."""
+    from ..io.loaded import TIME_POINT_NOTE, reading_notes
+
+    notes = [text for _level, text in reading_notes(metadata, "--nonfinite")
+             if not (time_points > 1 and text.endswith(TIME_POINT_NOTE))]
+    if time_points > 1:
+        notes.append(f"{time_points} time points, time point k at frame k + 1")
+    if metadata.get("level_set"):
+        drawn = ("drawn as its zero isosurface; --mode composite integrates it instead" if mode == "iso" else
+                 f"rendered in {mode} mode as asked")
+        notes.append(f"grid {metadata.get('grid')!r} is a level set (values negated, inside positive): {drawn}")
+    return [f"{name}: {note}" for note in notes]
+
+
 def plan_job(args) -> BatchJob:
     """Check the inputs and resolve every default; raises ``InputError`` (exit 1) or ``BatchUsageError`` (exit 2).
 
@@ -325,7 +340,6 @@ def plan_job(args) -> BatchJob:
     """
     from ..io.errors import VolumeReadError
     from ..io.formats import read_volume
-    from ..io.loaded import TIME_POINT_NOTE, reading_notes
 
     problem = output_folder_problem(args.out)
     if problem:  # before the data is read: a wrong --out should not cost a read of a large volume
@@ -374,12 +388,7 @@ def plan_job(args) -> BatchJob:
     return BatchJob(
         volume=str(first),
         read_options=options, sequence=sequence, tf_json=tf_text, tf_hash=tf_hash, channels=channels, labels=labels,
-        notes=[f"{first.name}: {text}" for _level, text in reading_notes(volume.metadata, "--nonfinite")
-               if not (time_points > 1 and text.endswith(TIME_POINT_NOTE))]  # every time point is a frame here
-        + ([f"{first.name}: {time_points} time points, time point k at frame k + 1"] if time_points > 1 else [])
-        + ([f"{first.name}: grid {volume.metadata.get('grid')!r} is a level set (values negated, inside positive): "
-            + ("drawn as its zero isosurface; --mode composite integrates it instead" if mode == "iso" else
-               f"rendered in {mode} mode as asked")] if level_set else []),
+        notes=_log_notes(first.name, volume.metadata, time_points, mode),
         mode=mode, isovalue=float(isovalue), step=float(args.step), width=size[0], height=size[1],
         camera=None if args.camera_from else str(args.camera),
         camera_from=str(Path(args.camera_from).absolute()) if args.camera_from else None,

@@ -113,11 +113,10 @@ def read_options_for(read_path, *, raw_options=None, grid=None, nonfinite="zero"
         raise VolumeReadError(f"{read_path.name}: raw options are for headerless .raw files; this file has a "
                               "header (or is a VDB), so leave them out")
     if kind == "vdb":
-        info = vdb.choose_grid(read_path, vdb.list_grids(read_path), grid or None)
-        options.update(grid=info.name, memory_budget_bytes=int(memory_budget_bytes), downsample=bool(downsample))
-        if info.is_level_set:
-            options["negate"] = True
-            settings.update(mode="iso", isovalue=0.0)
+        info, extra, implied = vdb.grid_reading(read_path, grid)
+        options.update(grid=info.name, memory_budget_bytes=int(memory_budget_bytes), downsample=bool(downsample),
+                       **extra)
+        settings.update(implied)
     elif grid:
         raise VolumeReadError(f"{read_path.name}: only .vdb files have grids; leave the grid name empty")
     if kind == "dicom":

@@ -38,10 +38,9 @@ def _with_tf_source(key, path: str, options: dict):
 
 
 def _ramp(array):
-    from ..core import transfer_function, windowing
+    from ..core import transfer_function
 
-    lo, hi = windowing.data_range(array, percentiles=(0.5, 99.5))
-    return transfer_function.preset("grayscale_ramp", domain=(lo, hi))
+    return transfer_function.preset_for_data("grayscale_ramp", array)  # over 0.5-99.5 %, as the batch's default
 
 
 def _tf_source(key):

@@ -412,6 +412,16 @@ def _grid_box(path: Path, info: GridInfo):
     return tuple(tuple(int(v) for v in corner) for corner in grid.evalActiveVoxelBoundingBox())
 
 
+def grid_reading(path, grid: str | None = None) -> tuple:
+    """``(info, read options, implied settings)`` of the grid :func:`read_vdb` reads for ``grid``: a level set
+    (signed distances, negative inside) is read negated (``negate``: inside positive) and drawn as its zero
+    isosurface (``mode='iso'``, ``isovalue=0``), by the import and the batch command alike."""
+    info = choose_grid(path, list_grids(path), grid or None)
+    if not info.is_level_set:
+        return info, {}, {}
+    return info, {"negate": True}, {"mode": "iso", "isovalue": 0.0}
+
+
 def _shares_box(info: GridInfo) -> bool:
     """Whether a grid's active box joins its siblings' (``shared_box``): scalar fields of a simulation (density,
     heat, flame, temperature), not its vector fields (velocity, often active over the whole domain) nor level
